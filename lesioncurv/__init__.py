@@ -1,0 +1,37 @@
+"""lesioncurv — curvature spectra and descriptors of segmented lesions.
+
+Data flow (each stage imports only earlier ones)::
+
+    read_mask -> surface_from_mask -> curvatures -> descriptors -> extract (rows)
+              -> batch / command line / report
+"""
+
+from lesioncurv._version import __version__
+from lesioncurv.errors import (
+    ConfigError,
+    LabelError,
+    LesioncurvError,
+    MaskDimensionError,
+    MaskError,
+    MaskFileError,
+    MaskGeometryError,
+    MaskValueError,
+    MeshError,
+)
+from lesioncurv.read import Mask
+from lesioncurv.surface import Surface
+
+__all__ = [
+    "ConfigError",
+    "LabelError",
+    "LesioncurvError",
+    "Mask",
+    "MaskDimensionError",
+    "MaskError",
+    "MaskFileError",
+    "MaskGeometryError",
+    "MaskValueError",
+    "MeshError",
+    "Surface",
+    "__version__",
+]

@@ -1,0 +1,1 @@
+"""lesioncurv.batch (being built)."""

@@ -1,0 +1,1 @@
+"""lesioncurv.curvature (being built)."""

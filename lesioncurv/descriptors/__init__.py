@@ -1,0 +1,1 @@
+"""lesioncurv.descriptors (being built)."""

@@ -1,0 +1,1 @@
+"""lesioncurv.report (being built)."""

@@ -1,0 +1,1 @@
+"""Analytic phantoms rendered to masks, with ground-truth curvature (being built)."""
