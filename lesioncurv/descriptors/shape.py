@@ -1,0 +1,346 @@
+"""IBSI morphological (shape) features of one lesion.
+
+Definitions follow the Image Biomarker Standardisation Initiative reference
+manual (Zwanenburg et al., Radiology 295:328–338, 2020; arXiv:1612.07003),
+section "Morphological features", for the mesh-based features; the values of
+its digital phantom are reproduced by the tests (``tests/data/ibsi/REFERENCE.md``).
+
+Conventions
+-----------
+- ``V`` is the **signed** mesh volume ``Σ a·(b × c)/6`` over faces. IBSI takes
+  its absolute value; here a consistently outward mesh (the contract of
+  :class:`lesioncurv.surface.Surface`) has ``V > 0``, and a negative value
+  reveals an inverted mesh instead of hiding it. Features that need a
+  positive volume (``r_eq``, the densities) are NaN when ``V ≤ 0``.
+- ``A = Σ |ab × ac|/2``.
+- Axis lengths are ``4·sqrt(λ)`` of the eigenvalues ``λ_major ≥ λ_minor ≥
+  λ_least`` of the covariance of the voxel centres. The default is the
+  sample covariance (divided by N − 1): it reproduces the IBSI phantom's
+  reference values (11.4 / 9.31 / 8.54 mm; dividing by N gives 11.33 / 9.24 /
+  8.48). PyRadiomics divides by N (``covariance_ddof=0`` reproduces its
+  values), so its axis lengths are smaller by ``sqrt((N − 1)/N)``.
+  Elongation and flatness do not depend on this choice.
+- The axis-aligned bounding box (AABB) is taken along ``box_axes`` (default:
+  the world axes); :func:`surface_shape_features` uses the image grid's axes.
+
+Bad values
+----------
+Malformed arrays (wrong shapes, face indices out of range, non-finite
+coordinates) raise :class:`lesioncurv.errors.MeshError`. A well-formed but
+degenerate input (empty mesh, a flat or single-voxel lesion) never raises:
+the undefined features are NaN and ``shape_n_undefined`` counts them.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from lesioncurv.errors import MeshError
+
+if TYPE_CHECKING:
+    from lesioncurv.surface.types import Surface
+
+__all__ = [
+    "SHAPE_FEATURES",
+    "ShapeFeature",
+    "axis_lengths",
+    "convex_hull_measures",
+    "euler_characteristic",
+    "maximum_diameter",
+    "mesh_surface_area",
+    "mesh_volume",
+    "shape_feature_names",
+    "shape_features",
+    "surface_shape_features",
+]
+
+
+class ShapeFeature(NamedTuple):
+    """Name, unit and meaning of one shape column."""
+
+    name: str
+    unit: str
+    meaning: str
+
+
+#: Every shape column, in output order.
+SHAPE_FEATURES: tuple[ShapeFeature, ...] = (
+    ShapeFeature("mesh_volume", "mm³", "signed mesh volume V = Σ a·(b×c)/6 (IBSI: volume (mesh))"),
+    ShapeFeature(
+        "voxel_volume", "mm³", "voxel count × voxel volume (IBSI: volume (voxel counting))"
+    ),
+    ShapeFeature("voxel_count", "1", "number of voxels in the lesion"),
+    ShapeFeature("surface_area", "mm²", "mesh area A = Σ |ab×ac|/2 (IBSI: surface area (mesh))"),
+    ShapeFeature("surface_to_volume_ratio", "1/mm", "A/V"),
+    ShapeFeature("compactness_1", "1", "V/(π^½ A^{3/2})"),
+    ShapeFeature("compactness_2", "1", "36πV²/A³"),
+    ShapeFeature("spherical_disproportion", "1", "A/(36πV²)^{1/3}"),
+    ShapeFeature("sphericity", "1", "(36πV²)^{1/3}/A (1 for a sphere)"),
+    ShapeFeature("asphericity", "1", "(A³/(36πV²))^{1/3} − 1 (0 for a sphere)"),
+    ShapeFeature(
+        "maximum_3d_diameter", "mm", "largest distance between two mesh vertices (on the hull)"
+    ),
+    ShapeFeature("major_axis_length", "mm", "4·sqrt(λ_major) of the voxel-centre covariance"),
+    ShapeFeature("minor_axis_length", "mm", "4·sqrt(λ_minor) of the voxel-centre covariance"),
+    ShapeFeature("least_axis_length", "mm", "4·sqrt(λ_least) of the voxel-centre covariance"),
+    ShapeFeature("elongation", "1", "sqrt(λ_minor/λ_major)"),
+    ShapeFeature("flatness", "1", "sqrt(λ_least/λ_major)"),
+    ShapeFeature(
+        "volume_density_aabb", "1", "V / volume of the axis-aligned bounding box of the mesh"
+    ),
+    ShapeFeature("area_density_aabb", "1", "A / area of the axis-aligned bounding box of the mesh"),
+    ShapeFeature("volume_density_convex_hull", "1", "V / volume of the mesh's convex hull"),
+    ShapeFeature("area_density_convex_hull", "1", "A / area of the mesh's convex hull"),
+    ShapeFeature(
+        "euler_characteristic", "1", "χ = V − E + F of the mesh (2 per closed sphere-like shell)"
+    ),
+    ShapeFeature("r_eq", "mm", "radius of the sphere of the same volume, (3V/4π)^{1/3}"),
+    ShapeFeature("shape_n_undefined", "1", "number of NaN shape features in this row"),
+)
+
+
+def shape_feature_names(*, prefix: str = "") -> list[str]:
+    """Return the ordered column names of :func:`shape_features`."""
+    return [prefix + feature.name for feature in SHAPE_FEATURES]
+
+
+def _check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise MeshError(f"<array>: vertices must have shape (n, 3), got {v.shape}")
+    if f.size == 0:
+        f = f.reshape(0, 3)
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise MeshError(f"<array>: faces must have shape (m, 3), got {f.shape}")
+    if not np.issubdtype(f.dtype, np.integer):
+        raise MeshError(f"<array>: faces must hold integer indices, got dtype {f.dtype}")
+    if f.size and (f.min() < 0 or f.max() >= v.shape[0]):
+        raise MeshError(f"<array>: face indices must lie in [0, {v.shape[0]}), got out-of-range")
+    if not np.all(np.isfinite(v)):
+        raise MeshError("<array>: vertices hold NaN or infinite coordinates")
+    return v, f.astype(np.int64, copy=False)
+
+
+def mesh_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Return the signed volume ``Σ a·(b × c)/6`` enclosed by a triangle mesh, in mm³.
+
+    Positive for faces counter-clockwise seen from outside; 0 for an empty mesh.
+    """
+    v, f = _check_mesh(vertices, faces)
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    return float(np.sum(np.einsum("ij,ij->i", a, np.cross(b, c))) / 6.0)
+
+
+def mesh_surface_area(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Return the area ``Σ |ab × ac|/2`` of a triangle mesh, in mm²."""
+    v, f = _check_mesh(vertices, faces)
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    return float(np.sum(np.linalg.norm(np.cross(b - a, c - a), axis=1)) / 2.0)
+
+
+def euler_characteristic(vertices: np.ndarray, faces: np.ndarray) -> int:
+    """Return ``χ = V − E + F`` of a triangle mesh.
+
+    ``V`` counts the vertices used by some face (unreferenced vertices are not
+    part of the surface), ``E`` the distinct undirected edges, ``F`` the faces.
+    A closed genus-g surface has ``χ = 2 − 2g``; several shells add up.
+    """
+    _, f = _check_mesh(vertices, faces)
+    if f.shape[0] == 0:
+        return 0
+    edges = np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    n_edges = np.unique(edges, axis=0).shape[0]
+    n_vertices = np.unique(f).size
+    return int(n_vertices - n_edges + f.shape[0])
+
+
+def _hull_or_none(points: np.ndarray) -> ConvexHull | None:
+    if points.shape[0] < 4:
+        return None
+    try:
+        return ConvexHull(points)
+    except (QhullError, ValueError):
+        return None
+
+
+def _max_pairwise_distance(points: np.ndarray, *, chunk: int = 2048) -> float:
+    if points.shape[0] < 2:
+        return 0.0 if points.shape[0] == 1 else np.nan
+    best = 0.0
+    for start in range(0, points.shape[0], chunk):
+        block = points[start : start + chunk]
+        d2 = np.sum((block[:, None, :] - points[None, :, :]) ** 2, axis=-1)
+        best = max(best, float(d2.max()))
+    return float(np.sqrt(best))
+
+
+def maximum_diameter(vertices: np.ndarray) -> float:
+    """Return the largest distance between two vertices, in mm.
+
+    The farthest pair lies on the convex hull, so distances are taken between
+    hull vertices only (in chunks of 2048 rows); when the hull is degenerate
+    (coplanar or fewer than four points) all vertices are used. NaN for no
+    vertex, 0 for one.
+    """
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    hull = _hull_or_none(v)
+    points = v[hull.vertices] if hull is not None else np.unique(v, axis=0)
+    return _max_pairwise_distance(points)
+
+
+def convex_hull_measures(vertices: np.ndarray) -> tuple[float, float]:
+    """Return ``(volume, area)`` of the convex hull of the vertices (NaN if degenerate)."""
+    hull = _hull_or_none(np.asarray(vertices, dtype=np.float64).reshape(-1, 3))
+    if hull is None:
+        return (np.nan, np.nan)
+    return (float(hull.volume), float(hull.area))
+
+
+def axis_lengths(voxel_centres: np.ndarray, *, ddof: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Return IBSI ``(lengths, eigenvalues)`` of the voxel-centre distribution.
+
+    Parameters
+    ----------
+    voxel_centres : ndarray, shape (k, 3)
+        World coordinates (mm) of the lesion's voxel centres.
+    ddof : int, keyword-only
+        The covariance divides by ``k − ddof``: 1 (sample covariance, IBSI's
+        reference values) or 0 (population, PyRadiomics).
+
+    Returns
+    -------
+    lengths : ndarray, shape (3,)
+        Major, minor and least axis lengths ``4·sqrt(λ)`` in mm.
+    eigenvalues : ndarray, shape (3,)
+        ``λ_major ≥ λ_minor ≥ λ_least`` (mm²) of the covariance; tiny
+        negative round-off is clipped to 0. NaN when ``k ≤ ddof``.
+    """
+    x = np.asarray(voxel_centres, dtype=np.float64).reshape(-1, 3)
+    if ddof not in (0, 1):
+        raise ValueError(f"ddof must be 0 or 1, got {ddof!r}")
+    if x.shape[0] <= ddof or x.shape[0] == 0:
+        nan3 = np.full(3, np.nan)
+        return nan3, nan3.copy()
+    centred = x - x.mean(axis=0)
+    covariance = centred.T @ centred / (x.shape[0] - ddof)
+    eigenvalues = np.clip(np.linalg.eigvalsh(covariance)[::-1], 0.0, None)
+    return 4.0 * np.sqrt(eigenvalues), eigenvalues
+
+
+def _ratio(numerator: float, denominator: float) -> float:
+    if not (np.isfinite(numerator) and np.isfinite(denominator)) or denominator == 0.0:
+        return np.nan
+    return numerator / denominator
+
+
+def shape_features(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    *,
+    voxel_centres: np.ndarray,
+    voxel_volume: float,
+    box_axes: np.ndarray | None = None,
+    covariance_ddof: int = 1,
+    prefix: str = "",
+) -> dict[str, float]:
+    """Return the IBSI shape features of one lesion as a flat dict of floats.
+
+    Parameters
+    ----------
+    vertices : ndarray, shape (n, 3)
+        Mesh vertices in world mm.
+    faces : ndarray of int, shape (m, 3)
+        Triangles, counter-clockwise seen from outside.
+    voxel_centres : ndarray, shape (k, 3), keyword-only
+        World coordinates of the lesion's voxel centres (k = voxel count).
+    voxel_volume : float, keyword-only
+        Volume of one voxel in mm³.
+    box_axes : ndarray, shape (3, 3), optional, keyword-only
+        Orthonormal columns along which the bounding box is aligned
+        (default: the world axes).
+    covariance_ddof : int, keyword-only
+        See :func:`axis_lengths`: 1 (IBSI, default) or 0 (PyRadiomics).
+    prefix : str, keyword-only
+        Prepended to every key.
+
+    Returns
+    -------
+    dict
+        Keys :func:`shape_feature_names` in that order; see
+        :data:`SHAPE_FEATURES` for units and meanings.
+    """
+    v, f = _check_mesh(vertices, faces)
+    centres = np.asarray(voxel_centres, dtype=np.float64).reshape(-1, 3)
+    volume = mesh_volume(v, f)
+    area = mesh_surface_area(v, f)
+    used = v[np.unique(f)] if f.size else v[:0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sphere_term = (36.0 * np.pi * volume**2) ** (1.0 / 3.0)
+        lengths, eigenvalues = axis_lengths(centres, ddof=covariance_ddof)
+        hull_volume, hull_area = convex_hull_measures(used)
+        axes = np.eye(3) if box_axes is None else np.asarray(box_axes, dtype=np.float64)
+        if used.shape[0]:
+            local = used @ axes
+            extent = local.max(axis=0) - local.min(axis=0)
+            box_volume = float(np.prod(extent))
+            box_area = float(
+                2.0 * (extent[0] * extent[1] + extent[1] * extent[2] + extent[2] * extent[0])
+            )
+        else:
+            box_volume = box_area = np.nan
+        positive = volume > 0.0
+        values: dict[str, float] = {
+            "mesh_volume": volume,
+            "voxel_volume": float(centres.shape[0] * float(voxel_volume)),
+            "voxel_count": float(centres.shape[0]),
+            "surface_area": area,
+            "surface_to_volume_ratio": _ratio(area, volume) if positive else np.nan,
+            "compactness_1": _ratio(volume, float(np.sqrt(np.pi) * area**1.5)),
+            "compactness_2": _ratio(36.0 * np.pi * volume**2, area**3),
+            "spherical_disproportion": _ratio(area, float(sphere_term)),
+            "sphericity": _ratio(float(sphere_term), area),
+            "asphericity": _ratio(area, float(sphere_term)) - 1.0,
+            "maximum_3d_diameter": maximum_diameter(used),
+            "major_axis_length": float(lengths[0]),
+            "minor_axis_length": float(lengths[1]),
+            "least_axis_length": float(lengths[2]),
+            "elongation": float(np.sqrt(_ratio(float(eigenvalues[1]), float(eigenvalues[0])))),
+            "flatness": float(np.sqrt(_ratio(float(eigenvalues[2]), float(eigenvalues[0])))),
+            "volume_density_aabb": _ratio(volume, box_volume) if positive else np.nan,
+            "area_density_aabb": _ratio(area, box_area),
+            "volume_density_convex_hull": _ratio(volume, hull_volume) if positive else np.nan,
+            "area_density_convex_hull": _ratio(area, hull_area),
+            "euler_characteristic": float(euler_characteristic(v, f)),
+            "r_eq": float((3.0 * volume / (4.0 * np.pi)) ** (1.0 / 3.0)) if positive else np.nan,
+        }
+    values["shape_n_undefined"] = float(sum(1 for x in values.values() if not np.isfinite(x)))
+    names = [feature.name for feature in SHAPE_FEATURES]
+    return {prefix + name: float(values[name]) for name in names}
+
+
+def surface_shape_features(surface: Surface, *, prefix: str = "") -> dict[str, float]:
+    """Return :func:`shape_features` of a :class:`~lesioncurv.surface.Surface`.
+
+    The voxel centres, voxel volume and box axes (the image grid's axes when
+    the region's affine is orthogonal, else the world axes) come from the
+    surface's ``region`` and ``region_affine``.
+    """
+    columns = np.asarray(surface.region_affine, dtype=np.float64)[:3, :3]
+    lengths = np.linalg.norm(columns, axis=0)
+    box_axes = None
+    if np.all(lengths > 0.0):
+        unit = columns / lengths
+        if np.allclose(unit.T @ unit, np.eye(3), atol=1e-6):
+            box_axes = unit
+    return shape_features(
+        surface.vertices,
+        surface.faces,
+        voxel_centres=surface.voxel_centres(),
+        voxel_volume=surface.voxel_volume,
+        box_axes=box_axes,
+        prefix=prefix,
+    )
