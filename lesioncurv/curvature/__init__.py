@@ -1,1 +1,30 @@
-"""lesioncurv.curvature (being built)."""
+"""Stage 3: curvature of triangle meshes, pure functions of ``(vertices, faces)``.
+
+- :func:`curvatures` — per-vertex values of the six methods of SPEC.md.
+- :func:`face_curvatures` — the paper's per-triangle H_t, G_t, k1, k2, v_t.
+- :func:`mesh_geometry` — the shared per-face geometry (:class:`MeshGeometry`).
+- :mod:`lesioncurv.curvature.derived` — kappa_G, shape index, curvedness.
+"""
+
+from lesioncurv.curvature.derived import (
+    curvedness,
+    kappa_gaussian,
+    principal_curvatures,
+    shape_index,
+)
+from lesioncurv.curvature.geometry import MeshGeometry, mesh_geometry, validate_mesh
+from lesioncurv.curvature.methods import METHODS, WEIGHTINGS, curvatures, face_curvatures
+
+__all__ = [
+    "METHODS",
+    "WEIGHTINGS",
+    "MeshGeometry",
+    "curvatures",
+    "curvedness",
+    "face_curvatures",
+    "kappa_gaussian",
+    "mesh_geometry",
+    "principal_curvatures",
+    "shape_index",
+    "validate_mesh",
+]

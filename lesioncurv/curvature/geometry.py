@@ -1,0 +1,365 @@
+"""Per-face and per-corner geometry shared by every curvature method.
+
+Everything here is computed once per mesh by :func:`mesh_geometry` and reused
+by :func:`lesioncurv.curvature.curvatures` and
+:func:`lesioncurv.curvature.face_curvatures` (SPEC.md, "Per-face building
+blocks"; paper Eqs. 2, 6–10).
+
+Corner convention. Face ``t`` has corners ``k = 0, 1, 2`` at vertices
+``x_0, x_1, x_2`` (``a, b, c`` in the paper). ``edges[t, k]`` is the edge
+*opposite* corner ``k``, oriented along the face: ``E_k = x_{k+2} − x_{k+1}``
+(so ``E_0 = c − b``, ``E_1 = a − c``, ``E_2 = b − a``). The two edges leaving
+corner ``k`` are ``E_{k+2}`` (to the next corner) and ``−E_{k+1}`` (to the
+previous one), and ``N_t = E_1 × E_2 = (b − a) × (c − a)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lesioncurv.errors import MeshError
+
+__all__ = [
+    "DEGENERATE_TOLERANCE",
+    "NORMAL_RULES",
+    "MeshGeometry",
+    "mesh_geometry",
+    "projected_tip_angles",
+    "scatter_to_vertices",
+    "validate_mesh",
+]
+
+#: Vertex-normal rules (paper Sec. 2.5, SPEC "The normal/angle circularity").
+NORMAL_RULES = ("tip", "angle", "area", "max")
+
+#: A face is degenerate when ``2·A_t <= DEGENERATE_TOLERANCE · L²`` with ``L``
+#: its longest edge, i.e. its smallest angle is below ~1e-12 rad, or all its
+#: corners coincide. See docs/methods.md, "Degenerate meshes".
+DEGENERATE_TOLERANCE = 1e-12
+
+# corner k -> next corner k+1 and previous corner k+2 (mod 3)
+_NEXT = np.array([1, 2, 0])
+_PREV = np.array([2, 0, 1])
+
+
+@dataclass(frozen=True, eq=False)
+class MeshGeometry:
+    """Geometry of a triangle mesh shared by all curvature methods.
+
+    Arrays indexed by face have length ``m``; per-corner arrays are ``(m, 3)``
+    with column ``k`` the corner at ``faces[:, k]``; per-vertex arrays have
+    length ``n``. Degenerate faces (see :data:`DEGENERATE_TOLERANCE`) have a
+    zero unit normal, zero cotangents and zero mixed area, and carry no weight
+    in any transfer.
+    """
+
+    vertices: np.ndarray
+    """(n, 3) float64 vertex coordinates."""
+    faces: np.ndarray
+    """(m, 3) intp vertex indices, counter-clockwise seen from outside."""
+    edges: np.ndarray
+    """(m, 3, 3) edge opposite each corner, ``E_k = x_{k+2} − x_{k+1}``."""
+    face_cross: np.ndarray
+    """(m, 3) ``N_t = (b − a) × (c − a)`` (length ``2·A_t``), paper Eq. 2."""
+    double_face_areas: np.ndarray
+    """(m,) ``|N_t| = 2·A_t``."""
+    face_areas: np.ndarray
+    """(m,) ``A_t``."""
+    face_normals: np.ndarray
+    """(m, 3) unit ``n_t``; zero on degenerate faces."""
+    degenerate: np.ndarray
+    """(m,) bool, True for degenerate faces."""
+    edge_lengths_squared: np.ndarray
+    """(m, 3) ``|E_k|²``, the squared length of the edge opposite corner k."""
+    corner_dots: np.ndarray
+    """(m, 3) dot product of the two edges leaving each corner."""
+    tip_angles: np.ndarray
+    """(m, 3) tip angle ``φ_tp`` in [0, π] (paper Fig. 2)."""
+    cotangents: np.ndarray
+    """(m, 3) ``cot φ_tp``; zero on degenerate faces."""
+    vertex_normals: np.ndarray
+    """(n, 3) unit vertex normals ``n_p`` by the chosen rule."""
+    corner_normal_dot_edges: np.ndarray
+    """(m, 3, 3) ``n_p · E_j`` for the vertex p at corner k (axis 1) and edge j (axis 2)."""
+    corner_normal_dot_cross: np.ndarray
+    """(m, 3) ``n_p · N_t`` for the vertex p at each corner."""
+    projected_tip_angles: np.ndarray
+    """(m, 3) ``φ'_tp`` measured in the plane perpendicular to the final ``n_p`` (Eqs. 7–8)."""
+    tip_angle_sums: np.ndarray
+    """(n,) ``φ_p = Σ φ_tp`` over all incident faces (Eq. 11)."""
+    projected_tip_angle_sums: np.ndarray
+    """(n,) ``φ'_p = Σ φ'_tp`` over all incident faces (Eq. 9); 2π at an interior vertex."""
+    vertex_areas: np.ndarray
+    """(n,) ``A_p/3 = Σ A_t / 3``; sums to the mesh area."""
+    mixed_areas: np.ndarray
+    """(n,) mixed Voronoi area ``A'_p`` (Meyer et al. 2003)."""
+    has_face: np.ndarray
+    """(n,) bool, True where the vertex belongs to at least one non-degenerate face."""
+    normal_rule: str
+    """The vertex normal rule used."""
+    normal_iterations: int
+    """Refinements of the tip-angle normal (``tip`` rule only)."""
+
+    @property
+    def n_vertices(self) -> int:
+        """Number of vertices ``n``."""
+        return int(self.vertices.shape[0])
+
+    @property
+    def n_faces(self) -> int:
+        """Number of faces ``m``."""
+        return int(self.faces.shape[0])
+
+    @property
+    def corner_vertices(self) -> np.ndarray:
+        """(3m,) vertex index of every corner, face-major (``faces.ravel()``)."""
+        return self.faces.reshape(-1)
+
+
+def validate_mesh(vertices: object, faces: object) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(vertices, faces)`` as float64 (n, 3) and intp (m, 3) arrays, or raise.
+
+    Raises
+    ------
+    MeshError
+        If the shapes are not (n, 3) and (m, 3), the mesh is empty, the
+        vertices are not real numbers or not finite, the faces are not
+        integers, or a face index is outside ``[0, n)``.
+    """
+    try:
+        v = np.asarray(vertices)
+        f = np.asarray(faces)
+    except Exception as exc:  # ragged lists and the like
+        raise MeshError(f"<array>: cannot read the mesh as arrays: {exc}") from exc
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise MeshError(f"<array>: vertices must have shape (n, 3), got {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise MeshError(f"<array>: faces must have shape (m, 3), got {f.shape}")
+    if v.shape[0] == 0:
+        raise MeshError("<array>: the mesh has no vertices")
+    if f.shape[0] == 0:
+        raise MeshError("<array>: the mesh has no faces")
+    if v.dtype == np.bool_ or not (
+        np.issubdtype(v.dtype, np.floating) or np.issubdtype(v.dtype, np.integer)
+    ):
+        raise MeshError(f"<array>: vertices must be real numbers, got dtype {v.dtype}")
+    if not (np.issubdtype(f.dtype, np.integer)) or f.dtype == np.bool_:
+        raise MeshError(f"<array>: faces must be integer vertex indices, got dtype {f.dtype}")
+    v = np.ascontiguousarray(v, dtype=np.float64)
+    if not np.isfinite(v).all():
+        bad = int(np.flatnonzero(~np.isfinite(v).all(axis=1))[0])
+        raise MeshError(f"<array>: vertex {bad} has a non-finite coordinate {v[bad].tolist()}")
+    lo = f.min()
+    hi = f.max()
+    if lo < 0 or hi >= v.shape[0]:
+        bad_face = int(np.flatnonzero(((f < 0) | (f >= v.shape[0])).any(axis=1))[0])
+        raise MeshError(
+            f"<array>: face {bad_face} = {f[bad_face].tolist()} has a vertex index outside "
+            f"[0, {v.shape[0]})"
+        )
+    f = np.ascontiguousarray(f, dtype=np.intp)
+    return v, f
+
+
+def scatter_to_vertices(faces: np.ndarray, values: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Return the per-vertex sums of per-corner ``values``.
+
+    ``values`` is ``(m, 3)`` (one number per corner) or ``(m, 3, d)``; the
+    result is ``(n,)`` or ``(n, d)``. Uses :func:`numpy.bincount` (no
+    ``np.add.at``).
+    """
+    idx = faces.reshape(-1)
+    if values.ndim == 2:
+        return np.bincount(idx, weights=values.reshape(-1), minlength=n_vertices)
+    d = values.shape[2]
+    out = np.empty((n_vertices, d))
+    flat = values.reshape(-1, d)
+    for j in range(d):  # loop over vector components, not over faces
+        out[:, j] = np.bincount(idx, weights=flat[:, j], minlength=n_vertices)
+    return out
+
+
+def _normalise_rows(vectors: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Return ``vectors`` scaled to unit length; zero rows take ``fallback``'s row."""
+    length = np.sqrt(np.einsum("ij,ij->i", vectors, vectors))
+    zero = length == 0.0
+    if zero.any():
+        vectors = vectors.copy()
+        vectors[zero] = fallback[zero]
+        length[zero] = np.sqrt(np.einsum("ij,ij->i", vectors[zero], vectors[zero]))
+        length[length == 0.0] = 1.0  # vertices without any face: stay zero here
+    return vectors / length[:, None]
+
+
+def _any_face_normal(faces: np.ndarray, face_normals: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Return, per vertex, the unit normal of one incident non-degenerate face (or zero)."""
+    out = np.zeros((n_vertices, 3))
+    good = np.einsum("ij,ij->i", face_normals, face_normals) > 0.0
+    # Assign in reverse face order so that the lowest-numbered face wins.
+    order = np.flatnonzero(good)[::-1]
+    for k in range(3):
+        out[faces[order, k]] = face_normals[order]
+    return out
+
+
+def projected_tip_angles(
+    corner_normal_dot_edges: np.ndarray,
+    corner_normal_dot_cross: np.ndarray,
+    corner_dots: np.ndarray,
+) -> np.ndarray:
+    """Return the projected tip angles ``φ'_tp`` (m, 3) in [0, π] (paper Eqs. 7–8).
+
+    With ``e1 = E_{k+2}``, ``e2 = −E_{k+1}`` the edges leaving corner ``k`` and
+    ``n`` the vertex normal, the projected edges ``P(n)e`` satisfy
+    ``|P e1 × P e2| = |n · N_t|`` and ``P e1 · P e2 = e1·e2 − (n·e1)(n·e2)``, so
+    ``φ' = atan2(|n·N_t|, e1·e2 + (n·E_{k+2})(n·E_{k+1}))`` — the unsigned
+    angle (the paper's ``acos``), robust for small angles.
+    """
+    ne = corner_normal_dot_edges
+    k = np.arange(3)
+    along_next = ne[:, k, _PREV]  # n_k · E_{k+2}
+    along_prev = ne[:, k, _NEXT]  # n_k · E_{k+1}
+    return np.arctan2(np.abs(corner_normal_dot_cross), corner_dots + along_next * along_prev)
+
+
+def _corner_projections(
+    normals: np.ndarray, faces: np.ndarray, edges: np.ndarray, face_cross: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    corner_normals = normals[faces]  # (m, 3, 3): corner k, xyz
+    ne = np.einsum("mki,mji->mkj", corner_normals, edges)
+    nn = np.einsum("mki,mi->mk", corner_normals, face_cross)
+    return ne, nn
+
+
+def mesh_geometry(
+    vertices: object,
+    faces: object,
+    *,
+    normals: str = "tip",
+    normal_iterations: int = 1,
+) -> MeshGeometry:
+    """Return the :class:`MeshGeometry` of a mesh: areas, angles, cotangents, normals.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+        Vertex coordinates in mm.
+    faces : (m, 3) array_like of int
+        Vertex indices, counter-clockwise seen from outside.
+    normals : {"tip", "angle", "area", "max"}
+        Vertex normal rule (SPEC "The normal/angle circularity", paper
+        Sec. 2.5). ``"angle"``: ``n⁰ = (Σ φ_tp n_t)⁰``. ``"tip"``: starting
+        from ``n⁰``, ``normal_iterations`` times ``n = (Σ φ'_tp n_t)⁰`` with
+        ``φ'`` measured against the previous normal. ``"area"``:
+        ``(Σ A_t n_t)⁰``. ``"max"``: Max (1999), ``(Σ N_t/(|e1|²|e2|²))⁰``.
+    normal_iterations : int
+        Number of refinements of the ``"tip"`` normal (0 gives ``"angle"``).
+        Ignored by the other rules.
+
+    Returns
+    -------
+    MeshGeometry
+        The shared geometry; projected tip angles are measured against the
+        final vertex normals.
+
+    Raises
+    ------
+    MeshError
+        On malformed input (see :func:`validate_mesh`).
+    ValueError
+        On an unknown normal rule or a negative ``normal_iterations``.
+    """
+    if normals not in NORMAL_RULES:
+        raise ValueError(f"normals must be one of {NORMAL_RULES}, got {normals!r}")
+    if isinstance(normal_iterations, bool) or not isinstance(normal_iterations, (int, np.integer)):
+        raise ValueError(f"normal_iterations must be an integer >= 0, got {normal_iterations!r}")
+    if normal_iterations < 0:
+        raise ValueError(f"normal_iterations must be >= 0, got {normal_iterations}")
+    v, f = validate_mesh(vertices, faces)
+    n = v.shape[0]
+
+    corners = v[f]  # (m, 3, 3)
+    edges = corners[:, _PREV] - corners[:, _NEXT]  # E_k = x_{k+2} - x_{k+1}
+    del corners
+    face_cross = np.cross(edges[:, 1], edges[:, 2])
+    double_area = np.sqrt(np.einsum("ij,ij->i", face_cross, face_cross))
+    sq = np.einsum("mki,mki->mk", edges, edges)
+    # dot of the two edges leaving corner k: E_{k+2} . (-E_{k+1})
+    corner_dots = -np.einsum("mki,mki->mk", edges[:, _PREV], edges[:, _NEXT])
+    degenerate = double_area <= DEGENERATE_TOLERANCE * sq.max(axis=1)
+    good = ~degenerate
+    tip = np.arctan2(double_area[:, None], corner_dots)
+    safe_double_area = np.where(good, double_area, 1.0)
+    inv = np.where(good, 1.0 / safe_double_area, 0.0)
+    cot = corner_dots * inv[:, None]
+    face_normals = face_cross * inv[:, None]
+    face_areas = 0.5 * double_area
+
+    fallback = _any_face_normal(f, face_normals, n)
+
+    def weighted_normal(weights: np.ndarray, per_face: np.ndarray) -> np.ndarray:
+        return _normalise_rows(
+            scatter_to_vertices(f, weights[:, :, None] * per_face[:, None, :], n), fallback
+        )
+
+    if normals == "area":
+        vn = weighted_normal(np.repeat(good[:, None], 3, axis=1).astype(float), face_cross)
+    elif normals == "max":
+        # corner k: |e1|^2 |e2|^2 = |E_{k+1}|^2 |E_{k+2}|^2
+        prod = sq[:, _NEXT] * sq[:, _PREV]
+        w = np.where(good[:, None], 1.0 / np.where(good[:, None], prod, 1.0), 0.0)
+        vn = weighted_normal(w, face_cross)
+    else:
+        vn = weighted_normal(tip, face_normals)
+        if normals == "tip":
+            for _ in range(int(normal_iterations)):
+                ne, nn = _corner_projections(vn, f, edges, face_cross)
+                phi_p = projected_tip_angles(ne, nn, corner_dots)
+                vn = weighted_normal(phi_p, face_normals)
+
+    ne, nn = _corner_projections(vn, f, edges, face_cross)
+    phi_p = projected_tip_angles(ne, nn, corner_dots)
+
+    # Mixed Voronoi area (Meyer et al. 2003), per corner.
+    obtuse = corner_dots < 0.0
+    any_obtuse = obtuse.any(axis=1)
+    voronoi = (sq[:, _PREV] * cot[:, _PREV] + sq[:, _NEXT] * cot[:, _NEXT]) / 8.0
+    mixed = np.where(
+        any_obtuse[:, None],
+        np.where(obtuse, 0.5, 0.25) * face_areas[:, None],
+        voronoi,
+    )
+    mixed[degenerate] = 0.0
+
+    good3 = np.repeat(good[:, None], 3, axis=1)
+    has_face = scatter_to_vertices(f, good3.astype(float), n) > 0
+
+    return MeshGeometry(
+        vertices=v,
+        faces=f,
+        edges=edges,
+        face_cross=face_cross,
+        double_face_areas=double_area,
+        face_areas=face_areas,
+        face_normals=face_normals,
+        degenerate=degenerate,
+        edge_lengths_squared=sq,
+        corner_dots=corner_dots,
+        tip_angles=tip,
+        cotangents=cot,
+        vertex_normals=vn,
+        corner_normal_dot_edges=ne,
+        corner_normal_dot_cross=nn,
+        projected_tip_angles=phi_p,
+        tip_angle_sums=scatter_to_vertices(f, tip, n),
+        projected_tip_angle_sums=scatter_to_vertices(f, phi_p, n),
+        vertex_areas=np.bincount(
+            f.reshape(-1), weights=np.repeat(face_areas / 3.0, 3), minlength=n
+        ),
+        mixed_areas=scatter_to_vertices(f, mixed, n),
+        has_face=has_face,
+        normal_rule=normals,
+        normal_iterations=int(normal_iterations),
+    )
