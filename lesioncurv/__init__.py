@@ -18,10 +18,12 @@ from lesioncurv.errors import (
     MaskValueError,
     MeshError,
 )
-from lesioncurv.read import Mask
-from lesioncurv.surface import Surface
+from lesioncurv.read import Mask, check_same_geometry, read_mask
+from lesioncurv.surface import DEFAULT_SURFACE_MODE, SURFACE_MODES, Surface, surface_from_mask
 
 __all__ = [
+    "DEFAULT_SURFACE_MODE",
+    "SURFACE_MODES",
     "ConfigError",
     "LabelError",
     "LesioncurvError",
@@ -34,4 +36,7 @@ __all__ = [
     "MeshError",
     "Surface",
     "__version__",
+    "check_same_geometry",
+    "read_mask",
+    "surface_from_mask",
 ]

@@ -1,0 +1,383 @@
+"""Reading label masks from files and in-memory images into :class:`Mask`.
+
+World frame: **LPS** millimetres everywhere (the DICOM/ITK convention). NIfTI
+files store RAS, converted with ``diag(-1, -1, 1)``. Label arrays are indexed
+``(i, j, k)`` in the order of the affine's columns; SimpleITK's ``(z, y, x)``
+arrays are transposed on read.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lesioncurv.errors import MaskDimensionError, MaskFileError, MaskGeometryError
+from lesioncurv.read.mask import Mask
+from lesioncurv.read.validate import (
+    affine_from_spacing,
+    mask_from_array,
+    shape_3d,
+    validate_affine,
+)
+
+__all__ = ["MaskSource", "check_same_geometry", "read_geometry", "read_mask"]
+
+MaskSource = Any
+"""Anything :func:`read_mask` accepts: a path, a SimpleITK or nibabel image,
+a numpy array (with ``spacing=`` or ``affine=``) or a :class:`Mask`."""
+
+RAS_TO_LPS = np.diag([-1.0, -1.0, 1.0, 1.0])
+_NIFTI_SUFFIXES = (".nii", ".nii.gz")
+_ITK_SUFFIXES = (".nrrd", ".nhdr", ".mha", ".mhd")
+
+
+def read_mask(
+    source: MaskSource,
+    *,
+    spacing: object = None,
+    affine: object = None,
+) -> Mask:
+    """Return the label mask read from a file, a folder or an in-memory image.
+
+    Parameters
+    ----------
+    source : str, PathLike, SimpleITK.Image, nibabel image, ndarray or Mask
+        - ``.nii`` / ``.nii.gz``: read with nibabel (RAS converted to LPS);
+        - ``.nrrd`` / ``.nhdr`` / ``.mha`` / ``.mhd`` (and any other format
+          SimpleITK reads): read with SimpleITK;
+        - a folder: a DICOM image series read with SimpleITK's
+          ``ImageSeriesReader`` (DICOM SEG objects are not supported);
+        - a ``SimpleITK.Image`` or a nibabel spatial image;
+        - a numpy array indexed ``(i, j, k)`` with ``spacing=`` (mm) and/or
+          ``affine=`` (4×4, LPS);
+        - a :class:`Mask`, returned unchanged.
+    spacing : sequence of 3 floats, optional
+        Voxel size in mm for a numpy array (axis-aligned grid at the origin).
+    affine : array_like (4, 4), optional
+        Index→world map (LPS, mm) for a numpy array. When given with
+        ``spacing``, its column norms must equal ``spacing``.
+
+    Returns
+    -------
+    Mask
+        Integer labels (0 = background) and the exact LPS affine.
+
+    Raises
+    ------
+    MaskFileError
+        Missing, unreadable, corrupt file or unknown format.
+    MaskDimensionError
+        Not a 3-D scalar image. A 4-D image whose trailing axes all have length 1
+        is squeezed to 3-D and accepted.
+    MaskValueError
+        Non-integer, NaN or negative values (float masks holding exact integers
+        are accepted and converted to int32).
+    MaskGeometryError
+        NaN, zero or negative spacing, a singular or malformed affine.
+    """
+    if isinstance(source, Mask):
+        if spacing is not None or affine is not None:
+            raise MaskGeometryError(f"{source.source}: a Mask already carries its geometry")
+        return source
+    if isinstance(source, np.ndarray):
+        return _mask_from_numpy(source, spacing=spacing, affine=affine)
+    if spacing is not None or affine is not None:
+        raise MaskGeometryError(
+            f"{_describe(source)}: spacing= and affine= are only for numpy arrays; "
+            "files and images carry their own geometry"
+        )
+    if isinstance(source, (str, os.PathLike)):
+        return _read_path(Path(source))
+    if _is_sitk_image(source):
+        return _mask_from_sitk(source, source_name="<SimpleITK.Image>")
+    if _is_nibabel_image(source):
+        return _mask_from_nibabel(source, source_name=_nibabel_name(source))
+    raise MaskFileError(
+        f"{_describe(source)}: cannot read a mask from an object of type {type(source).__name__}"
+    )
+
+
+def read_geometry(source: MaskSource) -> tuple[tuple[int, int, int], np.ndarray, str]:
+    """Return ``(shape, affine, source_name)`` of an image without validating its values.
+
+    Reads only the header of a file where the format allows. Used to compare
+    an intensity image's grid with a mask's (the image need not hold integers).
+    """
+    if isinstance(source, Mask):
+        return source.shape, source.affine, source.source
+    if isinstance(source, (str, os.PathLike)):
+        path = Path(source)
+        _check_exists(path)
+        name = str(path)
+        if _has_suffix(path, _NIFTI_SUFFIXES):
+            import nibabel as nib
+
+            try:
+                header_image: Any = nib.load(str(path))
+            except Exception as error:
+                raise MaskFileError(f"{name}: cannot read NIfTI header ({error})") from error
+            shape = tuple(int(n) for n in header_image.shape)
+            return _geometry_shape(shape, name), RAS_TO_LPS @ header_image.affine, name
+        import SimpleITK as sitk
+
+        if path.is_dir():
+            image = _read_dicom_series(path)
+            return _sitk_geometry(image, name)
+        reader = sitk.ImageFileReader()
+        reader.SetFileName(name)
+        try:
+            reader.ReadImageInformation()
+        except RuntimeError as error:
+            raise MaskFileError(
+                f"{name}: cannot read image header ({_first_line(error)})"
+            ) from error
+        size = reader.GetSize()
+        direction = np.array(reader.GetDirection())
+        dim = reader.GetDimension()
+        if dim < 3:
+            raise MaskDimensionError(f"{name}: image is {dim}-D, expected 3-D")
+        return (
+            _geometry_shape(tuple(int(n) for n in size), name),
+            _itk_affine(
+                reader.GetSpacing()[:3], reader.GetOrigin()[:3], direction.reshape(dim, dim)
+            ),
+            name,
+        )
+    if _is_sitk_image(source):
+        return _sitk_geometry(source, "<SimpleITK.Image>")
+    if _is_nibabel_image(source):
+        name = _nibabel_name(source)
+        shape = tuple(int(n) for n in source.shape)
+        return _geometry_shape(shape, name), RAS_TO_LPS @ source.affine, name
+    mask = read_mask(source)
+    return mask.shape, mask.affine, mask.source
+
+
+def check_same_geometry(
+    image: MaskSource,
+    mask: MaskSource,
+    *,
+    tolerance: float = 1e-3,
+) -> None:
+    """Return None when an image lies on the same voxel grid as a mask; raise otherwise.
+
+    Parameters
+    ----------
+    image, mask
+        Anything :func:`read_mask` accepts (the image's values are not read
+        when it is a file; only its header).
+    tolerance : float
+        Largest allowed distance between the two grids' corner voxel centres,
+        as a fraction of the smallest voxel spacing (default 1e-3).
+
+    Raises
+    ------
+    MaskGeometryError
+        Different grid sizes, or an affine that places the grid elsewhere.
+    """
+    image_shape, image_affine, image_name = read_geometry(image)
+    mask_shape, mask_affine, mask_name = read_geometry(mask)
+    if tuple(image_shape) != tuple(mask_shape):
+        raise MaskGeometryError(
+            f"{image_name}: image grid {tuple(image_shape)} differs from mask {mask_name} "
+            f"grid {tuple(mask_shape)}"
+        )
+    corners = np.array(np.meshgrid(*[[0, n - 1] for n in mask_shape], indexing="ij"))
+    corners = np.vstack([corners.reshape(3, -1), np.ones((1, 8))])
+    distance = np.linalg.norm((image_affine @ corners - mask_affine @ corners)[:3], axis=0).max()
+    spacing = np.linalg.norm(mask_affine[:3, :3], axis=0).min()
+    if not distance <= tolerance * spacing:
+        raise MaskGeometryError(
+            f"{image_name}: image geometry differs from mask {mask_name}: grid corners are "
+            f"{distance:.4g} mm apart (tolerance {tolerance * spacing:.3g} mm)"
+        )
+
+
+# --- numpy ------------------------------------------------------------------
+
+
+def _mask_from_numpy(array: np.ndarray, *, spacing: object, affine: object) -> Mask:
+    source = "<numpy array>"
+    if affine is None and spacing is None:
+        raise MaskGeometryError(f"{source}: give spacing= (mm) or affine= for a numpy array")
+    if affine is not None:
+        matrix = validate_affine(affine, source=source)
+        if spacing is not None:
+            expected = affine_from_spacing(spacing, source=source).diagonal()[:3]
+            if not np.allclose(np.linalg.norm(matrix[:3, :3], axis=0), expected, rtol=1e-6):
+                raise MaskGeometryError(
+                    f"{source}: spacing {expected.tolist()} disagrees with the affine's "
+                    f"column norms {np.linalg.norm(matrix[:3, :3], axis=0).tolist()}"
+                )
+    else:
+        matrix = affine_from_spacing(spacing, source=source)
+    return mask_from_array(array, matrix, source=source)
+
+
+# --- files ------------------------------------------------------------------
+
+
+def _check_exists(path: Path) -> None:
+    if not path.exists():
+        raise MaskFileError(f"{path}: no such file or directory")
+    if not os.access(path, os.R_OK):
+        raise MaskFileError(f"{path}: permission denied")
+
+
+def _read_path(path: Path) -> Mask:
+    _check_exists(path)
+    if path.is_dir():
+        return _mask_from_sitk(_read_dicom_series(path), source_name=str(path))
+    if _has_suffix(path, _NIFTI_SUFFIXES):
+        import nibabel as nib
+
+        try:
+            nifti: Any = nib.load(str(path))
+        except Exception as error:
+            raise MaskFileError(f"{path}: cannot read NIfTI file ({error})") from error
+        return _mask_from_nibabel(nifti, source_name=str(path))
+    import SimpleITK as sitk
+
+    try:
+        image = sitk.ReadImage(str(path))
+    except RuntimeError as error:
+        if "spacing" in str(error).lower():
+            # ITK refuses zero spacing while reading: a geometry problem, not a broken file.
+            raise MaskGeometryError(f"{path}: unusable spacing ({_first_line(error)})") from error
+        kind = "image file" if _has_suffix(path, _ITK_SUFFIXES) else "file (unknown format?)"
+        raise MaskFileError(f"{path}: cannot read {kind} ({_first_line(error)})") from error
+    return _mask_from_sitk(image, source_name=str(path))
+
+
+def _read_dicom_series(folder: Path) -> Any:
+    import SimpleITK as sitk
+
+    try:
+        series_ids = sitk.ImageSeriesReader.GetGDCMSeriesIDs(str(folder))
+    except RuntimeError as error:
+        raise MaskFileError(f"{folder}: cannot scan for DICOM series ({error})") from error
+    if not series_ids:
+        raise MaskFileError(f"{folder}: folder holds no DICOM image series")
+    if len(series_ids) > 1:
+        raise MaskFileError(
+            f"{folder}: folder holds {len(series_ids)} DICOM series; give a folder with one"
+        )
+    reader = sitk.ImageSeriesReader()
+    reader.SetFileNames(sitk.ImageSeriesReader.GetGDCMSeriesFileNames(str(folder), series_ids[0]))
+    try:
+        return reader.Execute()
+    except RuntimeError as error:
+        raise MaskFileError(f"{folder}: cannot read DICOM series ({_first_line(error)})") from error
+
+
+def _has_suffix(path: Path, suffixes: tuple[str, ...]) -> bool:
+    name = path.name.lower()
+    return any(name.endswith(suffix) for suffix in suffixes)
+
+
+def _first_line(error: Exception) -> str:
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    # ITK messages start with a file/line location; the last line says what went wrong.
+    return lines[-1] if lines else type(error).__name__
+
+
+# --- SimpleITK --------------------------------------------------------------
+
+
+def _is_sitk_image(obj: object) -> bool:
+    return type(obj).__module__.startswith("SimpleITK") and type(obj).__name__ == "Image"
+
+
+def _itk_affine(spacing: Any, origin: Any, direction: np.ndarray) -> np.ndarray:
+    affine = np.eye(4)
+    affine[:3, :3] = np.asarray(direction, dtype=np.float64)[:3, :3] * np.asarray(
+        spacing, dtype=np.float64
+    )
+    affine[:3, 3] = origin
+    return affine
+
+
+def _sitk_geometry(image: Any, name: str) -> tuple[tuple[int, int, int], np.ndarray, str]:
+    dim = image.GetDimension()
+    if dim < 3:
+        raise MaskDimensionError(f"{name}: image is {dim}-D, expected 3-D")
+    size = tuple(int(n) for n in image.GetSize())
+    direction = np.array(image.GetDirection()).reshape(dim, dim)
+    affine = _itk_affine(image.GetSpacing()[:3], image.GetOrigin()[:3], direction)
+    return _geometry_shape(size, name), affine, name
+
+
+def _geometry_shape(shape: tuple[int, ...], name: str) -> tuple[int, int, int]:
+    return shape_3d(shape, source=name)
+
+
+def _mask_from_sitk(image: Any, *, source_name: str) -> Mask:
+    import SimpleITK as sitk
+
+    if image.GetNumberOfComponentsPerPixel() != 1:
+        raise MaskDimensionError(
+            f"{source_name}: image has {image.GetNumberOfComponentsPerPixel()} components "
+            "per voxel (a vector image); a mask must be scalar"
+        )
+    dim = image.GetDimension()
+    if dim == 2:
+        raise MaskDimensionError(f"{source_name}: mask must be three-dimensional, got 2-D")
+    if dim == 4:
+        if image.GetSize()[3] != 1:
+            raise MaskDimensionError(
+                f"{source_name}: mask must be three-dimensional, got 4-D size {image.GetSize()}"
+                " (a 4-D image is accepted only with a trailing axis of length 1)"
+            )
+        direction4 = np.array(image.GetDirection()).reshape(4, 4)
+        spacing4, origin4 = image.GetSpacing(), image.GetOrigin()
+        array = sitk.GetArrayViewFromImage(image)[0]
+        affine = _itk_affine(spacing4[:3], origin4[:3], direction4)
+    elif dim == 3:
+        array = sitk.GetArrayViewFromImage(image)
+        affine = _itk_affine(
+            image.GetSpacing(), image.GetOrigin(), np.array(image.GetDirection()).reshape(3, 3)
+        )
+    else:
+        raise MaskDimensionError(f"{source_name}: mask must be three-dimensional, got {dim}-D")
+    # SimpleITK arrays are (z, y, x); the affine's columns are (x, y, z).
+    labels = np.array(array).transpose(2, 1, 0)
+    return mask_from_array(labels, affine, source=source_name)
+
+
+# --- nibabel ----------------------------------------------------------------
+
+
+def _is_nibabel_image(obj: object) -> bool:
+    return type(obj).__module__.startswith("nibabel") and hasattr(obj, "dataobj")
+
+
+def _nibabel_name(image: Any) -> str:
+    filename = image.get_filename() if hasattr(image, "get_filename") else None
+    return str(filename) if filename else f"<{type(image).__name__}>"
+
+
+def _mask_from_nibabel(image: Any, *, source_name: str) -> Mask:
+    shape = tuple(int(n) for n in image.shape)
+    if len(shape) != 3:
+        # Check the dimension before loading the data so a 4-D series is not read whole.
+        shape_3d(shape, source=source_name)
+    try:
+        # dataobj keeps the stored integer type unless the header scales values.
+        array = np.asanyarray(image.dataobj)
+    except Exception as error:
+        raise MaskFileError(f"{source_name}: cannot read image data ({error})") from error
+    affine = image.affine
+    if affine is None:
+        raise MaskGeometryError(f"{source_name}: NIfTI image has no affine")
+    return mask_from_array(
+        array, RAS_TO_LPS @ np.asarray(affine, dtype=np.float64), source=source_name
+    )
+
+
+def _describe(obj: object) -> str:
+    if isinstance(obj, (str, os.PathLike)):
+        return str(obj)
+    return f"<{type(obj).__name__}>"

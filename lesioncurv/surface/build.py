@@ -1,0 +1,201 @@
+"""``surface_from_mask``: from a label mask to one outward surface per lesion."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+from scipy import ndimage
+
+from lesioncurv.errors import LabelError
+from lesioncurv.read import Mask, read_mask
+from lesioncurv.read.io import MaskSource
+from lesioncurv.surface.canonical import canonicalise, crop_affine
+from lesioncurv.surface.modes import DEFAULT_SURFACE_MODE, SURFACE_MODES, run_mode
+from lesioncurv.surface.topology import check_closed_manifold, signed_volume
+from lesioncurv.surface.types import Surface
+
+__all__ = ["surface_from_mask"]
+
+_CONNECTIVITY_NEIGHBOURS = {1: 6, 2: 18, 3: 26}
+# Above this largest label value, find the labels by sorting instead of by
+# one bounding box per possible value.
+_MAX_LABEL_FOR_FIND_OBJECTS = 1 << 16
+
+
+def _label_boxes(
+    labels: np.ndarray, wanted: int | None, source: str
+) -> dict[int, tuple[slice, ...]]:
+    """Return the bounding box of every nonzero label (or of ``wanted`` only)."""
+    largest = int(labels.max()) if labels.size else 0
+    if wanted is not None and (wanted <= 0 or wanted > largest):
+        raise LabelError(_absent_message(wanted, labels, source))
+    if largest == 0:
+        raise LabelError(f"{source}: mask is empty (no nonzero label)")
+    if wanted is not None:
+        index = np.nonzero(np.equal(labels, wanted))
+        if len(index[0]) == 0:
+            raise LabelError(_absent_message(wanted, labels, source))
+        return {wanted: tuple(slice(int(i.min()), int(i.max()) + 1) for i in index)}
+    if largest <= _MAX_LABEL_FOR_FIND_OBJECTS:
+        boxes = ndimage.find_objects(np.ascontiguousarray(labels))
+        return {value + 1: box for value, box in enumerate(boxes) if box is not None}
+    result = {}
+    for value in np.unique(labels):
+        if value != 0:
+            index = np.nonzero(labels == value)
+            result[int(value)] = tuple(slice(int(i.min()), int(i.max()) + 1) for i in index)
+    return result
+
+
+def _absent_message(wanted: int, labels: np.ndarray, source: str) -> str:
+    present = np.unique(labels)
+    present = present[present != 0]
+    shown = ", ".join(str(int(v)) for v in present[:20]) + (", ..." if len(present) > 20 else "")
+    return f"{source}: label {wanted} is absent from the mask (labels present: {shown or 'none'})"
+
+
+def _components(region: np.ndarray, connectivity: int) -> list[np.ndarray]:
+    """Return the connected components of a binary region, largest first."""
+    structure = ndimage.generate_binary_structure(3, connectivity)
+    numbered, count = ndimage.label(region, structure=structure)
+    if count == 1:
+        return [region]
+    sizes = np.bincount(numbered.reshape(-1), minlength=count + 1)[1:]
+    # Stable sort: equal sizes keep the raster order of the canonical grid.
+    order = np.argsort(-sizes, kind="stable") + 1
+    return [numbered == value for value in order]
+
+
+def _trim(region: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(cropped, start)``: ``region`` cut to the bounding box of its True voxels."""
+    index = np.nonzero(region)
+    start = np.array([int(i.min()) for i in index])
+    stop = np.array([int(i.max()) + 1 for i in index])
+    return region[tuple(slice(a, b) for a, b in zip(start, stop, strict=True))], start
+
+
+def surface_from_mask(
+    mask: MaskSource,
+    *,
+    label: int | None = None,
+    components: str = "merge",
+    mode: str = DEFAULT_SURFACE_MODE,
+    connectivity: int = 2,
+    options: Mapping[str, float] | None = None,
+    validate: bool = True,
+) -> list[Surface]:
+    """Return the outward-oriented closed surfaces of a mask's lesions, one per label or component.
+
+    Parameters
+    ----------
+    mask : Mask or anything :func:`lesioncurv.read_mask` accepts
+        The label mask.
+    label : int, optional
+        The label to mesh. None (default) meshes every nonzero label.
+    components : {"merge", "split"}
+        "merge": one surface per label (which may have several closed sheets).
+        "split": one surface per connected component of each label, largest
+        first (``Surface.component`` = 1, 2, ...).
+    mode : str
+        Surface mode, a key of :data:`SURFACE_MODES` (``"raw"`` is the paper's
+        marching cubes at 0.5 of the binary mask).
+    connectivity : {1, 2, 3}
+        Voxel connectivity: 1 = faces (6 neighbours), 2 = faces and edges (18),
+        3 = faces, edges and corners (26). It decides which voxels form one
+        component, and in ``raw`` mode also the mesh topology: with 2 or 3,
+        voxels that share an edge are joined by a tube; with 1 they are meshed
+        as separate sheets. No closed manifold can join voxels that share only a
+        corner, so with 3 such voxels are one component but separate sheets.
+    options : mapping, optional
+        Mode parameters in physical units (see :data:`SURFACE_MODES`).
+    validate : bool
+        Check every mesh is a closed oriented 2-manifold with positive volume
+        (raises :class:`~lesioncurv.errors.MeshError` otherwise; that would be
+        a bug).
+
+    Returns
+    -------
+    list of Surface
+        Ordered by label, then component. Vertices are world mm (LPS) as
+        float64, faces int64 counter-clockwise seen from outside.
+
+    Raises
+    ------
+    LabelError
+        ``label`` is absent, or the mask has no nonzero voxel.
+    ValueError
+        Unknown ``mode``, ``components`` or ``connectivity``.
+
+    Notes
+    -----
+    The label array is first re-indexed (a view: transposes and reversed
+    strides) so its axes point along +x, +y, +z as nearly as possible. Flipped,
+    permuted, reflected or zero-padded versions of one mask therefore give the
+    identical mesh. Each lesion is meshed on its own bounding box (plus the
+    margin the mode needs), never the whole volume.
+    """
+    if components not in ("merge", "split"):
+        raise ValueError(f"components must be 'merge' or 'split', got {components!r}")
+    if connectivity not in _CONNECTIVITY_NEIGHBOURS:
+        raise ValueError(f"connectivity must be 1, 2 or 3, got {connectivity!r}")
+    if mode not in SURFACE_MODES:
+        raise ValueError(f"unknown surface mode {mode!r}; choose one of {sorted(SURFACE_MODES)}")
+    mask_object: Mask = read_mask(mask)
+    source = mask_object.source
+    if label is not None:
+        if isinstance(label, (bool, np.bool_)) or not float(label).is_integer():
+            raise LabelError(f"{source}: label must be an integer, got {label!r}")
+        label = int(label)
+    labels, affine = canonicalise(mask_object.labels, mask_object.affine)
+    boxes = _label_boxes(labels, label, source)
+    surfaces = []
+    for value in sorted(boxes):
+        box = boxes[value]
+        region = np.equal(labels[box], value)
+        start = np.array([s.start for s in box])
+        touches_border = bool(
+            any(s.start == 0 or s.stop == n for s, n in zip(box, labels.shape, strict=True))
+        )
+        pieces = _components(region, connectivity) if components == "split" else [region]
+        for number, piece in enumerate(pieces, start=1):
+            piece_region, piece_start = _trim(piece)
+            region_affine = crop_affine(affine, start + piece_start)
+            vertices, faces, info = run_mode(
+                mode,
+                piece_region,
+                region_affine,
+                connectivity=connectivity,
+                options=options,
+            )
+            world = vertices @ region_affine[:3, :3].T + region_affine[:3, 3]
+            if np.linalg.det(region_affine[:3, :3]) < 0:
+                # A reflected index→world map turns outward index faces inward.
+                faces = np.ascontiguousarray(faces[:, ::-1])
+            what = f"{source}: label {value}" + (f" component {number}" if len(pieces) > 1 else "")
+            if validate:
+                check_closed_manifold(world, faces, what=what)
+                if not signed_volume(world, faces) > 0:
+                    from lesioncurv.errors import MeshError
+
+                    raise MeshError(f"{what}: mesh has non-positive signed volume")
+            info = {
+                "connectivity": _CONNECTIVITY_NEIGHBOURS[connectivity],
+                "world_frame": "LPS",
+                **info,
+            }
+            surfaces.append(
+                Surface(
+                    vertices=world,
+                    faces=faces,
+                    label=value,
+                    component=number if components == "split" else 0,
+                    mode=mode,
+                    source=source,
+                    region=piece_region,
+                    region_affine=region_affine,
+                    touches_border=touches_border,
+                    info=info,
+                )
+            )
+    return surfaces

@@ -1,0 +1,132 @@
+"""Mesh measurements and topology checks: volume, area, closedness, manifoldness."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sparse
+from scipy.sparse.csgraph import connected_components
+
+__all__ = [
+    "ManifoldReport",
+    "check_closed_manifold",
+    "edge_face_counts",
+    "face_areas",
+    "manifold_report",
+    "signed_volume",
+    "surface_area",
+]
+
+
+def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Return the signed volume enclosed by a triangle mesh (positive when faces point outward)."""
+    a, b, c = (vertices[faces[:, n]] for n in range(3))
+    # Centre on the centroid so large world offsets do not cost digits.
+    centre = vertices.mean(axis=0) if len(vertices) else np.zeros(3)
+    a, b, c = a - centre, b - centre, c - centre
+    return float(np.einsum("ij,ij->", a, np.cross(b, c)) / 6.0)
+
+
+def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Return the area of every triangle, shape (m,)."""
+    a = vertices[faces[:, 0]]
+    return 0.5 * np.linalg.norm(
+        np.cross(vertices[faces[:, 1]] - a, vertices[faces[:, 2]] - a), axis=1
+    )
+
+
+def surface_area(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Return the total area of a triangle mesh."""
+    return float(face_areas(vertices, faces).sum())
+
+
+def edge_face_counts(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return ``(edges, undirected_counts, directed_counts)`` of a face array.
+
+    ``edges`` (e, 2) are the sorted unique undirected edges, ``undirected_counts``
+    how many faces hold each, ``directed_counts`` how many faces traverse the
+    edge in its ``(low, high)`` direction. A closed, consistently oriented
+    manifold has every undirected count 2 and every directed count 1.
+    """
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    low_high = np.sort(directed, axis=1)
+    forward = (directed[:, 0] == low_high[:, 0]).astype(np.int64)
+    edges, inverse, counts = np.unique(low_high, axis=0, return_inverse=True, return_counts=True)
+    directed_counts = np.bincount(inverse.reshape(-1), weights=forward, minlength=len(edges))
+    return edges, counts, directed_counts.astype(np.int64)
+
+
+def _fans_per_vertex(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Return, per vertex, the number of edge-connected fans of faces around it.
+
+    A manifold vertex has exactly one fan; a vertex where two sheets touch
+    (a "bow-tie") has more. Computed on the graph whose nodes are (vertex,
+    neighbour) pairs and whose arcs are the faces' opposite edges (the links).
+    """
+    if len(faces) == 0:
+        return np.zeros(n_vertices, dtype=np.int64)
+    centre = faces.T.reshape(-1)
+    nxt = faces[:, [1, 2, 0]].T.reshape(-1)
+    prv = faces[:, [2, 0, 1]].T.reshape(-1)
+    keys = np.concatenate([centre * n_vertices + nxt, centre * n_vertices + prv])
+    unique_keys, inverse = np.unique(keys, return_inverse=True)
+    n = len(unique_keys)
+    m = len(centre)
+    graph = sparse.coo_matrix((np.ones(m), (inverse[:m], inverse[m:])), shape=(n, n))
+    _, component = connected_components(graph, directed=False)
+    first = np.unique(component, return_index=True)[1]
+    return np.bincount(unique_keys[first] // n_vertices, minlength=n_vertices)
+
+
+@dataclass(frozen=True)
+class ManifoldReport:
+    """Counts of the defects that keep a mesh from being a closed oriented 2-manifold."""
+
+    boundary_edges: int
+    overshared_edges: int
+    misoriented_edges: int
+    nonmanifold_vertices: int
+    unused_vertices: int
+    degenerate_faces: int
+
+    @property
+    def ok(self) -> bool:
+        """True when the mesh is a closed, consistently oriented 2-manifold."""
+        return not any(
+            (
+                self.boundary_edges,
+                self.overshared_edges,
+                self.misoriented_edges,
+                self.nonmanifold_vertices,
+                self.unused_vertices,
+                self.degenerate_faces,
+            )
+        )
+
+
+def manifold_report(vertices: np.ndarray, faces: np.ndarray) -> ManifoldReport:
+    """Return the defect counts of a mesh (see :class:`ManifoldReport`)."""
+    faces = np.asarray(faces, dtype=np.int64)
+    degenerate = (
+        (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 2] == faces[:, 0])
+    )
+    _, counts, directed = edge_face_counts(faces)
+    fans = _fans_per_vertex(faces, len(vertices))
+    return ManifoldReport(
+        boundary_edges=int(np.count_nonzero(counts == 1)),
+        overshared_edges=int(np.count_nonzero(counts > 2)),
+        misoriented_edges=int(np.count_nonzero((counts == 2) & (directed != 1))),
+        nonmanifold_vertices=int(np.count_nonzero(fans > 1)),
+        unused_vertices=int(np.count_nonzero(fans == 0)),
+        degenerate_faces=int(np.count_nonzero(degenerate)),
+    )
+
+
+def check_closed_manifold(vertices: np.ndarray, faces: np.ndarray, *, what: str) -> None:
+    """Return None when the mesh is a closed oriented 2-manifold; raise MeshError otherwise."""
+    from lesioncurv.errors import MeshError
+
+    report = manifold_report(vertices, faces)
+    if not report.ok:
+        raise MeshError(f"{what}: mesh is not a closed oriented 2-manifold ({report})")
