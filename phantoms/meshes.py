@@ -214,7 +214,7 @@ def apex(
 def saddle(
     *, size: int = 10, spacing: float = 0.1, curvature: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """Return the height field ``z = c(x² − y²)/2`` on a square lattice; at the centre k = ±c, G = −c²."""
+    """Return ``z = c(x² − y²)/2`` on a square lattice; at the centre k = ±c, G = −c²."""
     v, f, centre = lattice("square", size=size, spacing=spacing)
     v[:, 2] = 0.5 * curvature * (v[:, 0] ** 2 - v[:, 1] ** 2)
     return v, f, centre
