@@ -1,0 +1,389 @@
+"""The batch output CSV: header, cell formatting, crash-safe appends and resume.
+
+Invariants the runner relies on:
+
+- Every case's rows are one *block* of consecutive lines, written with a single
+  ``write`` followed by ``fsync``; a signal cannot split such a write, so after
+  Ctrl-C or SIGKILL the file ends at a block boundary.
+- No cell holds a raw line break (they are replaced by spaces), so a line is a
+  record and a torn write (power loss, full disk) shows as a last line without
+  ``\\n``. On resume that partial line is dropped and so is the block of the
+  line before it, which might be incomplete too; the case is simply run again.
+- A sidecar ``<output>.batch.json`` records the columns, configuration and
+  lesioncurv version; resuming with different ones is refused, never mixed. The
+  sidecar is also locked for the whole run, so two batches cannot write to the
+  same output at once.
+- When a run finishes, the file is rewritten (atomically) in the order of the
+  cases list, so the output does not depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import math
+import os
+from collections.abc import Collection, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from lesioncurv.batch.errors import OutputConflictError
+
+__all__ = [
+    "IDENTITY_COLUMNS",
+    "TIMING_COLUMNS",
+    "Block",
+    "ResultsFile",
+    "format_cell",
+    "output_header",
+]
+
+#: Columns every feature row starts with (lesioncurv.rows.row_columns contract).
+IDENTITY_COLUMNS: tuple[str, ...] = ("case_id", "status", "error", "source", "label", "component")
+#: Columns whose values depend on the machine and the run, not on the input.
+TIMING_COLUMNS: tuple[str, ...] = ("elapsed_s",)
+_SIDECAR_SUFFIX = ".batch.json"
+_SIDECAR_FORMAT = 1
+
+
+def format_cell(value: Any) -> str:
+    """Return the CSV text of one value.
+
+    Floats use ``repr`` (the shortest text that reads back to the same double),
+    NaN is ``NaN`` and infinities ``Inf``/``-Inf`` (read as such by pandas and
+    R), ``None`` is an empty cell, booleans are ``True``/``False``; line breaks
+    inside text become spaces so that every record is one line.
+    """
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "True" if value else "False"
+    if hasattr(value, "item") and not isinstance(value, str | bytes):
+        value = value.item()  # numpy scalar -> Python scalar (np.float64 repr is not a number)
+        if isinstance(value, bool):
+            return "True" if value else "False"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "NaN"
+        if math.isinf(value):
+            return "Inf" if value > 0 else "-Inf"
+        return repr(value)
+    text = str(value)
+    if "\n" in text or "\r" in text:
+        text = text.replace("\r\n", " ").replace("\n", " ").replace("\r", " ")
+    return text
+
+
+def output_header(row_columns: Sequence[str], extra_columns: Sequence[str]) -> list[str]:
+    """Return the output header: identity columns, the cases' extra columns, then the rest.
+
+    Raises
+    ------
+    OutputConflictError
+        ``row_columns`` lacks an identity column, or an extra column repeats one.
+    """
+    columns = list(row_columns)
+    missing = [name for name in IDENTITY_COLUMNS if name not in columns]
+    if missing:
+        raise OutputConflictError(f"row columns lack the identity column(s) {', '.join(missing)}")
+    clashes = [name for name in extra_columns if name in columns]
+    if clashes:
+        raise OutputConflictError(
+            f"cases column(s) {', '.join(clashes)} clash with feature row columns; "
+            "rename them in the cases CSV"
+        )
+    if "elapsed_s" in columns:
+        split = columns.index("elapsed_s")
+    else:
+        split = max(columns.index(name) for name in IDENTITY_COLUMNS) + 1
+    return columns[:split] + list(extra_columns) + columns[split:]
+
+
+def _render_line(cells: Iterable[str]) -> str:
+    """Return one CSV record (quoted where needed) ending in ``\\n``."""
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerow(list(cells))
+    return buffer.getvalue()
+
+
+def _split_lines(text: str) -> list[str]:
+    """Return the ``\\n``-terminated lines of a text (other line breaks are cell content)."""
+    parts = text.split("\n")
+    return [part + "\n" for part in parts[:-1]] + ([parts[-1]] if parts[-1] else [])
+
+
+def _parse_line(line: str) -> list[str]:
+    """Return the cells of one CSV record."""
+    return next(csv.reader([line]))
+
+
+@dataclass
+class Block:
+    """The consecutive lines one case wrote."""
+
+    case_id: str
+    lines: list[str]
+    ok: bool
+
+
+def _write_all(descriptor: int, data: bytes) -> None:
+    """Write every byte (os.write may write less than asked)."""
+    view = memoryview(data)
+    while view:
+        written = os.write(descriptor, view)
+        view = view[written:]
+
+
+def _replace_atomically(path: str, text: str) -> None:
+    """Replace a file's content so that a crash leaves either the old or the new file."""
+    temporary = f"{path}.tmp-{os.getpid()}"
+    descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    try:
+        _write_all(descriptor, text.encode("utf-8"))
+        os.fsync(descriptor)
+    finally:
+        os.close(descriptor)
+    os.replace(temporary, path)
+    _fsync_folder(path)
+
+
+def _fsync_folder(path: str) -> None:
+    """Make a rename durable (not supported everywhere, hence best effort)."""
+    with contextlib.suppress(OSError):
+        folder = os.open(os.path.dirname(os.path.abspath(path)), os.O_RDONLY)
+        try:
+            os.fsync(folder)
+        finally:
+            os.close(folder)
+
+
+class ResultsFile:
+    """An output CSV open for appending case blocks, after resume checks.
+
+    Use :meth:`open`; then :meth:`append`, :meth:`finish` and :meth:`close`.
+
+    Attributes
+    ----------
+    path : str
+    header : list of str
+    kept : dict of str to Block
+        Blocks kept from an existing file, by case id: finished (ok) cases, and
+        cases that are not part of this batch.
+    dropped_partial : bool
+        Whether a torn last line was found and dropped.
+    """
+
+    def __init__(self, path: str, header: list[str]) -> None:
+        self.path = path
+        self.header = header
+        self.kept: dict[str, Block] = {}
+        self.dropped_partial = False
+        self._descriptor: int | None = None
+        self._sidecar: int | None = None
+        self._case_index = header.index("case_id")
+        self._status_index = header.index("status")
+
+    # -- opening and resume -------------------------------------------------
+    @classmethod
+    def open(
+        cls,
+        path: str | os.PathLike[str],
+        header: list[str],
+        *,
+        config: Mapping[str, Any] | None,
+        version: str,
+        resume: bool,
+        case_ids: Collection[str],
+    ) -> ResultsFile:
+        """Return the output opened for appending, keeping finished cases when resuming.
+
+        With ``resume`` an existing file must have the same header and its
+        sidecar the same configuration and version; its ok blocks are kept and
+        every other block (error rows, a possibly torn last block) is removed so
+        that those cases run again; blocks of cases not in ``case_ids`` are kept
+        as they are (nothing is lost). Without ``resume`` an existing file is
+        replaced.
+
+        Raises
+        ------
+        OutputConflictError
+            Different columns, configuration or version; a corrupt line; or
+            another batch holds the output's lock.
+        """
+        results = cls(os.fspath(path), header)
+        meta = {
+            "format": _SIDECAR_FORMAT,
+            "lesioncurv_version": version,
+            "columns": header,
+            "config": json.loads(json.dumps(config, sort_keys=True, default=repr)),
+        }
+        results._lock_sidecar()
+        try:
+            if resume and os.path.exists(results.path):
+                results._check_sidecar(meta)
+                results._load_existing(set(case_ids))
+            results._write_sidecar(meta)
+            results._rewrite(list(results.kept.values()))
+            results._descriptor = os.open(results.path, os.O_WRONLY | os.O_APPEND)
+        except BaseException:
+            results.close()
+            raise
+        return results
+
+    def _lock_sidecar(self) -> None:
+        """Open and lock ``<output>.batch.json`` so no second batch writes the same output."""
+        sidecar_path = self.path + _SIDECAR_SUFFIX
+        self._sidecar = os.open(sidecar_path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            import fcntl
+        except ImportError:  # Windows: no advisory locks; one batch per output is on the user
+            return
+        try:
+            fcntl.flock(self._sidecar, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(self._sidecar)
+            self._sidecar = None
+            raise OutputConflictError(
+                f"{self.path}: another batch is writing to this output (lock on {sidecar_path})"
+            ) from None
+
+    def _check_sidecar(self, meta: Mapping[str, Any]) -> None:
+        """Refuse to resume when the sidecar records other columns, config or version."""
+        assert self._sidecar is not None
+        os.lseek(self._sidecar, 0, os.SEEK_SET)
+        raw = b""
+        while chunk := os.read(self._sidecar, 1 << 16):
+            raw += chunk
+        try:
+            previous = json.loads(raw.decode("utf-8")) if raw else None
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            previous = None  # torn by a kill while written: the header check still applies
+        if not isinstance(previous, dict):
+            return
+        advice = "use another output file, or resume=False (--no-resume) to start it afresh"
+        if previous.get("config") != meta["config"]:
+            old, new = previous.get("config") or {}, meta["config"] or {}
+            keys = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+            raise OutputConflictError(
+                f"{self.path} was written with another configuration "
+                f"(differs in {', '.join(keys) or 'its layout'}); {advice}"
+            )
+        if previous.get("lesioncurv_version") != meta["lesioncurv_version"]:
+            raise OutputConflictError(
+                f"{self.path} was written by lesioncurv {previous.get('lesioncurv_version')}, "
+                f"this is {meta['lesioncurv_version']}; {advice}"
+            )
+        if previous.get("columns") != meta["columns"]:
+            raise OutputConflictError(f"{self.path} was written with other columns; {advice}")
+
+    def _write_sidecar(self, meta: Mapping[str, Any]) -> None:
+        """Record what the output was made with (in place: the lock stays on this inode)."""
+        assert self._sidecar is not None
+        data = (json.dumps(meta, indent=1, sort_keys=True) + "\n").encode("utf-8")
+        os.ftruncate(self._sidecar, 0)
+        os.lseek(self._sidecar, 0, os.SEEK_SET)
+        _write_all(self._sidecar, data)
+        os.fsync(self._sidecar)
+
+    def _load_existing(self, case_ids: set[str]) -> None:
+        """Read an existing output into ``kept``, checking its header.
+
+        Kept are ok blocks, and every block of a case not in ``case_ids``.
+        """
+        with open(self.path, "rb") as handle:
+            data = handle.read()
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as error:
+            raise OutputConflictError(f"{self.path}: not UTF-8 text ({error})") from error
+        if not text.endswith("\n"):
+            self.dropped_partial = bool(text)
+            text = text[: text.rfind("\n") + 1]  # rfind -1 -> empty text
+        lines = _split_lines(text)
+        if not lines:
+            return
+        found = _parse_line(lines[0])
+        if found != self.header:
+            raise OutputConflictError(
+                f"{self.path} has other columns than this batch writes "
+                f"({len(found)} vs {len(self.header)}"
+                + (f", first difference: {_first_difference(found, self.header)}" if found else "")
+                + "); use another output file, or resume=False (--no-resume) to start it afresh"
+            )
+        blocks: list[Block] = []
+        for number, line in enumerate(lines[1:], start=2):
+            cells = _parse_line(line) if line.strip() else []
+            if len(cells) != len(self.header):
+                raise OutputConflictError(
+                    f"{self.path}, line {number}: {len(cells)} cells where the header has "
+                    f"{len(self.header)}; the file was changed by something other than lesioncurv"
+                )
+            case_id, ok = cells[self._case_index], cells[self._status_index] == "ok"
+            if blocks and blocks[-1].case_id == case_id:
+                blocks[-1].lines.append(line)
+                blocks[-1].ok = blocks[-1].ok and ok
+            else:
+                blocks.append(Block(case_id, [line], ok))
+        if self.dropped_partial and blocks:
+            blocks.pop()  # the block before a torn line may be torn at a line boundary too
+        for block in blocks:
+            if block.case_id in self.kept:
+                continue  # a repeated case: the first block stands
+            if block.ok or block.case_id not in case_ids:
+                self.kept[block.case_id] = block
+
+    def _rewrite(self, blocks: Sequence[Block]) -> None:
+        """Replace the file by the header and ``blocks``, unless it already holds exactly that."""
+        text = _render_line(self.header) + "".join(line for b in blocks for line in b.lines)
+        if os.path.exists(self.path):
+            with open(self.path, "rb") as handle:
+                if handle.read() == text.encode("utf-8"):
+                    return
+        _replace_atomically(self.path, text)
+
+    # -- writing -------------------------------------------------------------
+    def render_block(self, case_id: str, rows: Sequence[Mapping[str, Any]]) -> Block:
+        """Return the lines of one case's rows (missing columns are empty cells)."""
+        lines = [_render_line(format_cell(row.get(name)) for name in self.header) for row in rows]
+        ok = all(row.get("status") == "ok" for row in rows)
+        return Block(case_id, lines, ok)
+
+    def append(self, block: Block) -> None:
+        """Write one case's block durably (one write, then fsync)."""
+        assert self._descriptor is not None, "ResultsFile is closed"
+        _write_all(self._descriptor, "".join(block.lines).encode("utf-8"))
+        os.fsync(self._descriptor)
+
+    def finish(self, case_order: Sequence[str]) -> None:
+        """Rewrite the file in ``case_order`` (unknown cases last, in file order), atomically."""
+        with open(self.path, encoding="utf-8", newline="") as handle:
+            lines = _split_lines(handle.read())
+        blocks: dict[str, Block] = {}
+        for line in lines[1:]:
+            case_id = _parse_line(line)[self._case_index]
+            block = blocks.setdefault(case_id, Block(case_id, [], True))
+            block.lines.append(line)
+        rank = {case_id: number for number, case_id in enumerate(case_order)}
+        ordered = sorted(blocks.values(), key=lambda b: rank.get(b.case_id, len(rank)))
+        self._rewrite(ordered)
+
+    def close(self) -> None:
+        """Close the output and release the lock."""
+        for name in ("_descriptor", "_sidecar"):
+            descriptor = getattr(self, name)
+            if descriptor is not None:
+                with contextlib.suppress(OSError):
+                    os.close(descriptor)
+                setattr(self, name, None)
+
+
+def _first_difference(found: Sequence[str], expected: Sequence[str]) -> str:
+    """Return the first position where two headers differ, as text."""
+    for position, (a, b) in enumerate(zip(found, expected, strict=False)):
+        if a != b:
+            return f"column {position + 1} is {a!r}, expected {b!r}"
+    return f"{min(len(found), len(expected))} columns agree, then one header ends"
