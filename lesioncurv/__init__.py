@@ -7,6 +7,7 @@ Data flow (each stage imports only earlier ones)::
 """
 
 from lesioncurv._version import __version__
+from lesioncurv.curvature import curvatures, face_curvatures
 from lesioncurv.errors import (
     ConfigError,
     LabelError,
@@ -37,6 +38,8 @@ __all__ = [
     "Surface",
     "__version__",
     "check_same_geometry",
+    "curvatures",
+    "face_curvatures",
     "read_mask",
     "surface_from_mask",
 ]

@@ -1,0 +1,213 @@
+"""Input validation and degenerate meshes (issue 2, docs/methods.md "Degenerate meshes")."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import lesioncurv
+from lesioncurv.curvature import curvatures, face_curvatures
+from lesioncurv.errors import MeshError
+from phantoms import meshes
+
+PER_VERTEX = (
+    "H_triangular",
+    "G_triangular",
+    "k1_triangular",
+    "k2_triangular",
+    "G_vertex",
+    "H_laplace_beltrami",
+    "H_concentrated",
+    "H_barycentric",
+    "normal",
+    "principal_direction",
+)
+
+
+def _finite_where_faces(c: dict[str, np.ndarray], mask: np.ndarray) -> None:
+    for key, value in c.items():
+        assert np.isfinite(value[mask]).all(), key
+
+
+def test_public_api_names() -> None:
+    assert lesioncurv.curvatures is curvatures
+    assert lesioncurv.face_curvatures is face_curvatures
+    v, f = meshes.icosphere(1)
+    c = curvatures(v, f)
+    for key in PER_VERTEX:
+        assert key in c
+    for name in ("laplace_beltrami", "concentrated", "barycentric"):
+        assert f"k1_{name}" in c and f"k2_{name}" in c
+    assert c["normal"].shape == (len(v), 3) and c["principal_direction"].shape == (len(v), 3)
+    assert c["vertex_area"].shape == (len(v),)
+
+
+@pytest.mark.parametrize(
+    ("vertices", "faces", "message"),
+    [
+        (np.zeros((4, 2)), [[0, 1, 2]], "vertices must have shape"),
+        (np.zeros((4, 3)), [[0, 1, 2, 3]], "faces must have shape"),
+        (np.zeros((0, 3)), np.zeros((0, 3), int), "no vertices"),
+        (np.eye(3), np.zeros((0, 3), int), "no faces"),
+        (np.eye(3), [[0, 1, 3]], "outside"),
+        (np.eye(3), [[0, -1, 2]], "outside"),
+        (np.eye(3), [[0.0, 1.0, 2.0]], "integer"),
+        (np.eye(3).astype(complex), [[0, 1, 2]], "real numbers"),
+        (np.eye(3).astype(bool), [[0, 1, 2]], "real numbers"),
+        (np.array([[0, 0, 0], [1, 0, np.nan], [0, 1, 0]]), [[0, 1, 2]], "non-finite"),
+        (np.array([[0, 0, 0], [1, 0, np.inf], [0, 1, 0]]), [[0, 1, 2]], "vertex 1"),
+        ([[0, 0], [1, 0, 0]], [[0, 1, 2]], "<array>"),
+    ],
+)
+def test_validation(vertices, faces, message: str) -> None:
+    with pytest.raises(MeshError, match=message):
+        curvatures(vertices, faces)
+    with pytest.raises(ValueError):
+        face_curvatures(vertices, faces)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"normals": "vertex"},
+        {"weighting": "angle"},
+        {"normal_iterations": -1},
+        {"normal_iterations": 1.5},
+        {"methods": ["gaussian"]},
+    ],
+)
+def test_bad_options(kwargs: dict) -> None:
+    v, f = meshes.icosphere(1)
+    with pytest.raises(ValueError):
+        curvatures(v, f, **kwargs)
+
+
+def test_integer_and_list_input() -> None:
+    v, f = meshes.lattice("square", size=2)[:2]
+    a = curvatures(v.astype(np.int32), f.astype(np.uint16))
+    b = curvatures(v.tolist(), f.tolist())
+    for key in PER_VERTEX:
+        np.testing.assert_array_equal(a[key], b[key])
+
+
+def test_unreferenced_vertices_get_nan_and_zero_area() -> None:
+    v, f = meshes.icosphere(2)
+    base = curvatures(v, f)
+    v2 = np.concatenate([v, v[:1], [[5.0, 5.0, 5.0]]])  # a duplicate and an isolated vertex
+    c = curvatures(v2, f)
+    n = len(v)
+    for key in PER_VERTEX:
+        assert np.isnan(c[key][n:]).all(), key
+        np.testing.assert_array_equal(c[key][:n], base[key], err_msg=key)
+    np.testing.assert_array_equal(c["vertex_area"][n:], 0.0)
+
+
+def test_zero_area_face_in_closed_mesh() -> None:
+    v, f = meshes.icosphere(2)
+    # split edge (i, j) of face 0 at its midpoint m on one side only, and close the
+    # T-junction with the zero-area face (i, j, m)
+    i, j, k = f[0]
+    m = len(v)
+    v2 = np.concatenate([v, [(v[i] + v[j]) / 2]])
+    f2 = np.concatenate([f[1:], [[i, m, k], [m, j, k], [i, j, m]]])
+    c = curvatures(v2, f2)
+    _finite_where_faces(c, np.ones(len(v2), dtype=bool))
+    assert abs(np.sum(c["G_vertex"] * c["vertex_area"]) - 4 * np.pi) < 1e-9
+    fc = face_curvatures(v2, f2)
+    assert np.isnan(fc["H"][-1]) and fc["area"][-1] == 0.0
+    assert np.isfinite(fc["H"][:-1]).all()
+    far = np.linalg.norm(v2 - v2[m], axis=1) > 0.6
+    np.testing.assert_allclose(c["H_triangular"][far], 1.0, atol=0.03)
+
+
+def test_faces_with_repeated_indices_and_coincident_vertices() -> None:
+    v, f = meshes.icosphere(2)
+    v2 = np.concatenate([v, v[:1], v[:1]])  # two exact duplicates of vertex 0
+    n = len(v)
+    f2 = np.concatenate([f, [[0, 0, 1], [n, n + 1, 0], [2, 3, 2]]])
+    c = curvatures(v2, f2)
+    _finite_where_faces(c, np.arange(len(v2)) < n)
+    for key in ("H_triangular", "H_laplace_beltrami", "H_concentrated", "H_barycentric"):
+        assert np.isnan(c[key][n:]).all()  # only degenerate faces there: documented NaN
+    fc = face_curvatures(v2, f2)
+    assert np.isnan(fc["G"][-3:]).all()
+    assert np.isfinite(fc["G"][:-3]).all()
+
+
+def test_seam_of_duplicated_vertices_acts_as_boundary() -> None:
+    v, f = meshes.icosphere(3)
+    # unweld vertex 0: faces on one side use a copy
+    n = len(v)
+    v2 = np.concatenate([v, v[:1]])
+    f2 = f.copy()
+    around = np.flatnonzero((f == 0).any(axis=1))
+    side = around[: len(around) // 2]
+    f2[side] = np.where(f2[side] == 0, n, f2[side])
+    c = curvatures(v2, f2)
+    _finite_where_faces(c, np.ones(len(v2), dtype=bool))
+    assert c["projected_angle_sum"][0] < 2 * np.pi and c["projected_angle_sum"][n] < 2 * np.pi
+    # every other vertex keeps its faces and its normal, hence its angle deficit and
+    # L-B mean; values that use vertex 0's normal change only in its 1-ring
+    welded = curvatures(v, f)
+    others = np.arange(1, n)
+    for key in ("G_vertex", "H_laplace_beltrami"):
+        np.testing.assert_allclose(c[key][others], welded[key][others], rtol=1e-12, err_msg=key)
+    ring = np.setdiff1d(np.unique(f[around]), [0])
+    far = np.setdiff1d(others, ring)
+    for key in ("H_triangular", "G_triangular", "H_barycentric"):
+        np.testing.assert_allclose(c[key][far], welded[key][far], rtol=1e-12, err_msg=key)
+    changed = np.flatnonzero(~np.isclose(c["H_concentrated"][:n], welded["H_concentrated"]))
+    assert set(changed) <= set(np.unique(f[around]))
+
+
+def test_non_manifold_edge_and_vertex() -> None:
+    v, f = meshes.icosphere(2)
+    i, j, _ = f[0]
+    fin_tip = 1.5 * (v[i] + v[j]) / 2
+    v2 = np.concatenate([v, [fin_tip], v + [3.0, 0, 0]])
+    n = len(v)
+    second = f + n + 1
+    # a fin on edge (i, j): three faces share it; and a second sphere touching the
+    # first through a shared vertex (non-manifold vertex)
+    second = np.where(second == n + 1, 5, second)
+    f2 = np.concatenate([f, [[i, j, n]], second])
+    c = curvatures(v2, f2)
+    used = np.zeros(len(v2), dtype=bool)
+    used[f2.ravel()] = True
+    _finite_where_faces(c, used)
+    assert np.isnan(c["H_triangular"][n + 1])  # the replaced vertex is unreferenced
+    far = np.linalg.norm(v2[:n] - v2[i], axis=1) > 0.8
+    np.testing.assert_allclose(c["H_concentrated"][:n][far & (np.arange(n) != 5)], 1.0, atol=0.03)
+
+
+def test_inconsistently_oriented_face_stays_finite() -> None:
+    v, f = meshes.icosphere(2)
+    f2 = f.copy()
+    f2[0] = f2[0, ::-1]
+    c = curvatures(v, f2)
+    _finite_where_faces(c, np.ones(len(v), dtype=bool))
+
+
+def test_single_triangle_and_tiny_meshes() -> None:
+    v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    c = curvatures(v, [[0, 1, 2]])
+    for key in PER_VERTEX:
+        assert np.isfinite(c[key]).all(), key
+    np.testing.assert_allclose(c["H_triangular"], 0.0, atol=1e-15)
+    np.testing.assert_allclose(c["normal"], [[0, 0, 1]] * 3)
+    c = curvatures(v, [[0, 1, 1]])  # only a degenerate face
+    assert np.isnan(c["H_triangular"]).all()
+    np.testing.assert_array_equal(c["vertex_area"], 0.0)
+
+
+def test_no_nan_on_tiny_triangles() -> None:
+    v, f = meshes.icosphere(3)
+    rng = np.random.default_rng(0)
+    # move some vertices almost onto a neighbour: triangles of relative area ~1e-10
+    picks = rng.choice(len(f), 40, replace=False)
+    v2 = v.copy()
+    a, b = f[picks, 0], f[picks, 1]
+    v2[a] = v2[b] + 1e-5 * (v2[a] - v2[b])
+    for weighting in ("paper", "area"):
+        c = curvatures(v2, f, weighting=weighting)
+        _finite_where_faces(c, np.ones(len(v2), dtype=bool))
