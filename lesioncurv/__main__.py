@@ -1,0 +1,5 @@
+import sys
+
+from lesioncurv.cli import main
+
+sys.exit(main())

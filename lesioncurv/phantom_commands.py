@@ -1,0 +1,52 @@
+"""The ``lesioncurv phantom`` sub-commands: analytic phantoms written as NIfTI.
+
+Thin glue between the command line and the top-level :mod:`phantoms` package,
+which holds the shapes, the renderer and the cohort generator.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["run_phantom_command"]
+
+
+def _oblique_orientation() -> np.ndarray:
+    from phantoms.shapes import rotation_about
+
+    # A fixed tilt about a generic axis, so no index axis stays parallel to a world axis.
+    return rotation_about((1.0, 2.0, 3.0), np.deg2rad(25.0))
+
+
+def run_phantom_command(args: argparse.Namespace) -> list[Path]:
+    """Return the paths written by one ``lesioncurv phantom KIND`` command."""
+    from phantoms.bundled import write_bundled
+    from phantoms.io import write_nifti
+    from phantoms.render import render_mask
+    from phantoms.shapes import Ellipsoid, Sphere, Torus
+
+    if args.kind == "bundled":
+        return write_bundled(args.output)
+    if args.kind == "cohort":
+        from phantoms.cohort import write_cohort
+
+        kwargs = {} if args.classes is None else {"classes": tuple(args.classes)}
+        written = write_cohort(args.output, n_per_class=args.n_per_class, seed=args.seed, **kwargs)
+        return [Path(written)] if isinstance(written, str | Path) else list(written)
+    if args.kind == "sphere":
+        shape = Sphere(radius=args.radius)
+    elif args.kind == "ellipsoid":
+        shape = Ellipsoid(semi_axes=tuple(args.semi_axes))
+    else:
+        shape = Torus(major_radius=args.major_radius, minor_radius=args.minor_radius)
+    orientation = _oblique_orientation() if args.oblique else None
+    mask = render_mask(
+        shape,
+        spacing=args.spacing,
+        orientation=orientation,
+        source=f"<phantom {args.kind}>",
+    )
+    return [write_nifti(mask, args.output)]
