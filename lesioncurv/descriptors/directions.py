@@ -104,7 +104,7 @@ def slice_axis_alignment(
         return {"mean_abs_cos": np.nan, "aligned_fraction": np.nan, "n_invalid": n_invalid}
     threshold = np.cos(np.deg2rad(angle_degrees))
     return {
-        "mean_abs_cos": float(np.dot(weights, np.minimum(cosine, 1.0)) / total),
-        "aligned_fraction": float(np.dot(weights, cosine > threshold) / total),
+        "mean_abs_cos": min(float(np.dot(weights, np.minimum(cosine, 1.0)) / total), 1.0),
+        "aligned_fraction": min(float(np.dot(weights, cosine > threshold) / total), 1.0),
         "n_invalid": n_invalid,
     }

@@ -167,22 +167,34 @@ def _hull_or_none(points: np.ndarray) -> ConvexHull | None:
         return None
 
 
-def _max_pairwise_distance(points: np.ndarray, *, chunk: int = 2048) -> float:
+def _max_pairwise_distance(points: np.ndarray, *, chunk_entries: int = 4_000_000) -> float:
     if points.shape[0] < 2:
         return 0.0 if points.shape[0] == 1 else np.nan
-    best = 0.0
-    for start in range(0, points.shape[0], chunk):
-        block = points[start : start + chunk]
-        d2 = np.sum((block[:, None, :] - points[None, :, :]) ** 2, axis=-1)
-        best = max(best, float(d2.max()))
-    return float(np.sqrt(best))
+    # |a − b|² = |a|² + |b|² − 2a·b with BLAS, row chunks of ≤ chunk_entries distances;
+    # centring keeps the cancellation error near 1e-16·diameter². The farthest pair
+    # found is then measured exactly.
+    x = points - points.mean(axis=0)
+    squared = np.einsum("ij,ij->i", x, x)
+    rows = max(1, chunk_entries // x.shape[0])
+    best, best_pair = -np.inf, (0, 0)
+    for start in range(0, x.shape[0], rows):
+        stop = min(start + rows, x.shape[0])
+        # Pairs (i, j) with j ≥ start only: the others were seen by an earlier block.
+        d2 = x[start:stop] @ x[start:].T
+        d2 *= -2.0
+        d2 += squared[start:]
+        d2 += squared[start:stop, None]
+        i, j = np.unravel_index(int(np.argmax(d2)), d2.shape)
+        if d2[i, j] > best:
+            best, best_pair = float(d2[i, j]), (start + int(i), start + int(j))
+    return float(np.linalg.norm(points[best_pair[0]] - points[best_pair[1]]))
 
 
 def maximum_diameter(vertices: np.ndarray) -> float:
     """Return the largest distance between two vertices, in mm.
 
     The farthest pair lies on the convex hull, so distances are taken between
-    hull vertices only (in chunks of 2048 rows); when the hull is degenerate
+    hull vertices only (all pairs, in chunks); when the hull is degenerate
     (coplanar or fewer than four points) all vertices are used. NaN for no
     vertex, 0 for one.
     """
