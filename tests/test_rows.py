@@ -1,0 +1,161 @@
+"""extract(): rows per lesion, stable columns, IBSI and PyRadiomics agreement, bad input."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lesioncurv.errors import LabelError, MaskFileError, MaskGeometryError
+from lesioncurv.read import Mask, read_mask
+from lesioncurv.rows import IDENTITY_COLUMNS, extract, row_columns
+
+DATA = Path(__file__).parent / "data"
+IBSI_MASK = DATA / "ibsi" / "mask.nii.gz"
+PYRADIOMICS = DATA / "pyradiomics"
+FAST = {"methods": ["triangular", "vertex"]}
+
+
+def test_rows_follow_row_columns_exactly():
+    rows = extract(IBSI_MASK)
+    assert len(rows) == 1
+    assert list(rows[0]) == row_columns()
+    assert list(row_columns())[: len(IDENTITY_COLUMNS)] == list(IDENTITY_COLUMNS)
+    assert rows[0]["status"] == "ok" and rows[0]["error"] == ""
+
+
+def test_default_header_is_stable():
+    """The header is a contract with users' analysis scripts: changing it is deliberate."""
+    expected = (DATA / "expected_row_columns.txt").read_text().split()
+    assert row_columns() == expected
+
+
+def test_ibsi_phantom_reference_values():
+    row = extract(IBSI_MASK)[0]
+    # IBSI reference manual values and tolerances (tests/data/ibsi/REFERENCE.md).
+    reference = {
+        "shape_mesh_volume": (556, 4),
+        "shape_voxel_volume": (592, 4),
+        "shape_surface_area": (388, 3),
+        "shape_surface_to_volume_ratio": (0.698, 0.004),
+        "shape_compactness_1": (0.0411, 0.0003),
+        "shape_compactness_2": (0.599, 0.004),
+        "shape_spherical_disproportion": (1.19, 0.01),
+        "shape_sphericity": (0.843, 0.005),
+        "shape_asphericity": (0.186, 0.001),
+        "shape_maximum_3d_diameter": (13.1, 0.1),
+        "shape_major_axis_length": (11.4, 0.1),
+        "shape_minor_axis_length": (9.31, 0.1),
+        "shape_least_axis_length": (8.54, 0.1),
+        "shape_elongation": (0.816, 0.01),
+        "shape_flatness": (0.749, 0.01),
+    }
+    for column, (value, tolerance) in reference.items():
+        assert abs(row[column] - value) <= tolerance, (column, row[column], value)
+    # The phantom has an internal hole: two closed sheets, χ = 2 + 2.
+    assert row["shape_euler_characteristic"] == 4
+
+
+def _pyradiomics_reference() -> dict[tuple[str, int], dict[str, str]]:
+    with (PYRADIOMICS / "pyradiomics-3.1.0-shape.csv").open() as handle:
+        return {(r["case"], int(r["label"])): r for r in csv.DictReader(handle)}
+
+
+@pytest.mark.parametrize(
+    ("case", "filename", "label"),
+    [
+        ("brain1", "brain1_label.nrrd", 1),
+        ("breast1", "breast1_label.nrrd", 1),
+        ("lung1", "lung1_label.nrrd", 1),
+        ("prostate_phantom", "prostate_phantom_subvolume-label.nrrd", 9),
+    ],
+)
+def test_volume_and_area_within_one_percent_of_pyradiomics(case, filename, label):
+    """Where PyRadiomics' mesh is closed, volume and area agree to 1 %.
+
+    Prostate labels 1, 7 and 8 are chains of voxels joined at edges and corners:
+    PyRadiomics' mesh has holes there (volume −52.8 mm³ for label 1), ours is
+    closed, so those are compared in test_prostate_chains_differ_from_pyradiomics.
+    """
+    reference = _pyradiomics_reference()[(case, label)]
+    row = extract(PYRADIOMICS / filename, label=label, config=FAST)[0]
+    assert row["shape_mesh_volume"] == pytest.approx(float(reference["MeshVolume"]), rel=0.01)
+    assert row["shape_surface_area"] == pytest.approx(float(reference["SurfaceArea"]), rel=0.01)
+    assert row["shape_voxel_volume"] == pytest.approx(float(reference["VoxelVolume"]), rel=1e-4)
+    assert row["shape_maximum_3d_diameter"] == pytest.approx(
+        float(reference["Maximum3DDiameter"]), rel=1e-4
+    )
+
+
+def test_prostate_chains_differ_from_pyradiomics_but_are_positive():
+    reference = _pyradiomics_reference()
+    rows = extract(PYRADIOMICS / "prostate_phantom_subvolume-label.nrrd", config=FAST)
+    assert [r["label"] for r in rows] == [1, 7, 8, 9]
+    for row in rows:
+        assert row["shape_mesh_volume"] > 0
+        # A closed mesh of the voxels: its volume is within half a voxel layer of the count.
+        assert 0.3 < row["shape_mesh_volume"] / row["shape_voxel_volume"] <= 1.0
+    assert float(reference[("prostate_phantom", 1)]["MeshVolume"]) < 0  # PyRadiomics' own value
+
+
+def test_relabelling_changes_nothing_but_the_label():
+    mask = read_mask(IBSI_MASK)
+    relabelled = Mask(np.where(mask.labels > 0, 7, 0), mask.affine, source="relabelled")
+    a = extract(mask, config=FAST)[0]
+    b = extract(relabelled, config=FAST)[0]
+    assert b["label"] == 7
+    for column in a:
+        if column.startswith(("shape_", "raw_")):
+            assert a[column] == b[column] or (math.isnan(a[column]) and math.isnan(b[column]))
+
+
+def test_label_selection_and_absent_label():
+    path = PYRADIOMICS / "prostate_phantom_subvolume-label.nrrd"
+    assert [r["label"] for r in extract(path, label=8, config=FAST)] == [8]
+    assert [r["label"] for r in extract(path, label=[7, 9], config=FAST)] == [7, 9]
+    with pytest.raises(LabelError, match="prostate_phantom_subvolume-label.nrrd"):
+        extract(path, label=3, config=FAST)
+
+
+def test_split_components_give_one_row_each():
+    labels = np.zeros((12, 12, 12), dtype=np.int16)
+    labels[1:4, 1:4, 1:4] = 1
+    labels[6:11, 6:11, 6:11] = 1
+    mask = Mask(labels, np.diag([1.0, 1.0, 2.0, 1.0]), source="two-blobs")
+    rows = extract(mask, config={**FAST, "components": "split"})
+    assert [r["component"] for r in rows] == [1, 2]
+    assert rows[0]["shape_voxel_count"] == 125 and rows[1]["shape_voxel_count"] == 27
+    merged = extract(mask, config=FAST)
+    assert len(merged) == 1 and merged[0]["shape_voxel_count"] == 152
+
+
+def test_image_geometry_is_checked():
+    mask = PYRADIOMICS / "breast1_label.nrrd"
+    rows = extract(mask, image=PYRADIOMICS / "breast1_image.nrrd", config=FAST)
+    assert rows[0]["image"].endswith("breast1_image.nrrd")
+    with pytest.raises(MaskGeometryError, match="prostate_phantom_subvolume.nrrd"):
+        extract(mask, image=PYRADIOMICS / "prostate_phantom_subvolume.nrrd", config=FAST)
+
+
+def test_missing_file_names_the_file(tmp_path):
+    with pytest.raises(MaskFileError, match="nothing.nii.gz"):
+        extract(tmp_path / "nothing.nii.gz")
+
+
+def test_multi_scale_rows_carry_each_surface(tmp_path):
+    from lesioncurv.surface import SURFACE_MODES
+
+    other = next((mode for mode in SURFACE_MODES if mode != "raw"), "raw")
+    config = {
+        **FAST,
+        "surfaces": [{"name": "fine", "mode": "raw"}, {"name": "smooth", "mode": other}],
+    }
+    columns = row_columns(config)
+    assert "fine_triangular_H_mean" in columns and "smooth_triangular_H_mean" in columns
+    row = extract(IBSI_MASK, config=config)[0]
+    assert list(row) == columns
+    assert row["surfaces"] == f"fine:raw+smooth:{other}"
+    assert row["fine_n_faces"] > 0 and row["smooth_n_faces"] > 0
