@@ -22,7 +22,8 @@ from lesioncurv.descriptors import (
     surface_shape_features,
 )
 from lesioncurv.errors import MeshError
-from lesioncurv.surface import Surface
+from lesioncurv.read import read_mask
+from lesioncurv.surface import Surface, surface_from_mask
 
 DATA = Path(__file__).parent / "data"
 
@@ -65,9 +66,24 @@ IBSI_REFERENCE = [
 
 
 @pytest.fixture(scope="module")
-def ibsi_features() -> dict[str, float]:
+def ibsi_surface() -> Surface:
+    """The phantom through the package's own reader and raw surface."""
+    surfaces = surface_from_mask(read_mask(DATA / "ibsi" / "mask.nii.gz"), mode="raw")
+    assert len(surfaces) == 1
+    return surfaces[0]
+
+
+@pytest.fixture(scope="module")
+def ibsi_features(ibsi_surface) -> dict[str, float]:
+    return surface_shape_features(ibsi_surface)
+
+
+def test_ibsi_recipe_with_scikit_image_agrees(ibsi_features):
+    """The manual's recipe built independently gives the same numbers as the package."""
     vertices, faces, centres = _ibsi_mesh()
-    return shape_features(vertices, faces, voxel_centres=centres, voxel_volume=8.0)
+    recipe = shape_features(vertices, faces, voxel_centres=centres, voxel_volume=8.0)
+    for name, value in recipe.items():
+        assert ibsi_features[name] == pytest.approx(value, rel=1e-9, abs=1e-12), name
 
 
 @pytest.mark.parametrize(("name", "reference", "tolerance"), IBSI_REFERENCE)
