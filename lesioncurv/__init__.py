@@ -7,6 +7,7 @@ Data flow (each stage imports only earlier ones)::
 """
 
 from lesioncurv._version import __version__
+from lesioncurv.config import load_config
 from lesioncurv.curvature import curvatures, face_curvatures
 from lesioncurv.errors import (
     ConfigError,
@@ -20,6 +21,7 @@ from lesioncurv.errors import (
     MeshError,
 )
 from lesioncurv.read import Mask, check_same_geometry, read_mask
+from lesioncurv.rows import extract, row_columns
 from lesioncurv.surface import DEFAULT_SURFACE_MODE, SURFACE_MODES, Surface, surface_from_mask
 
 __all__ = [
@@ -39,7 +41,10 @@ __all__ = [
     "__version__",
     "check_same_geometry",
     "curvatures",
+    "extract",
     "face_curvatures",
+    "load_config",
     "read_mask",
+    "row_columns",
     "surface_from_mask",
 ]
