@@ -96,7 +96,7 @@ def slice_axis_alignment(
     keep = np.isfinite(length) & (length > 0.0) & np.isfinite(w)
     if np.any(w[keep] < 0.0):
         raise MeshError("<array>: vertex weights (areas) must not be negative")
-    cosine = np.abs(v[keep] @ axis) / length[keep]
+    cosine = np.abs(np.sum(v[keep] * axis, axis=1)) / length[keep]
     weights = w[keep]
     total = float(np.sum(weights))
     n_invalid = float(v.shape[0] - int(np.count_nonzero(keep)))
@@ -104,7 +104,7 @@ def slice_axis_alignment(
         return {"mean_abs_cos": np.nan, "aligned_fraction": np.nan, "n_invalid": n_invalid}
     threshold = np.cos(np.deg2rad(angle_degrees))
     return {
-        "mean_abs_cos": min(float(np.dot(weights, np.minimum(cosine, 1.0)) / total), 1.0),
-        "aligned_fraction": min(float(np.dot(weights, cosine > threshold) / total), 1.0),
+        "mean_abs_cos": min(float(np.sum(weights * np.minimum(cosine, 1.0)) / total), 1.0),
+        "aligned_fraction": min(float(np.sum(weights[cosine > threshold]) / total), 1.0),
         "n_invalid": n_invalid,
     }

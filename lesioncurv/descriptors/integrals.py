@@ -40,7 +40,7 @@ def _weighted_sum(values: np.ndarray, weights: np.ndarray) -> float:
     values = np.asarray(values, dtype=np.float64)
     weights = np.asarray(weights, dtype=np.float64)
     keep = finite_mask(values, weights)
-    return float(np.dot(values[keep], weights[keep]))
+    return float(np.sum(values[keep] * weights[keep]))
 
 
 def mean_curvature_integral(

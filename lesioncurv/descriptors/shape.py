@@ -153,7 +153,8 @@ def euler_characteristic(vertices: np.ndarray, faces: np.ndarray) -> int:
     if f.shape[0] == 0:
         return 0
     edges = np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    n_edges = np.unique(edges, axis=0).shape[0]
+    # One int64 key per undirected edge: 1-D unique is much faster than unique(axis=0).
+    n_edges = np.unique(edges[:, 0] * np.int64(int(f.max()) + 1) + edges[:, 1]).size
     n_vertices = np.unique(f).size
     return int(n_vertices - n_edges + f.shape[0])
 
@@ -190,6 +191,11 @@ def _max_pairwise_distance(points: np.ndarray, *, chunk_entries: int = 4_000_000
     return float(np.linalg.norm(points[best_pair[0]] - points[best_pair[1]]))
 
 
+def _diameter_from(points: np.ndarray, hull: ConvexHull | None) -> float:
+    candidates = points[hull.vertices] if hull is not None else np.unique(points, axis=0)
+    return _max_pairwise_distance(candidates)
+
+
 def maximum_diameter(vertices: np.ndarray) -> float:
     """Return the largest distance between two vertices, in mm.
 
@@ -199,9 +205,7 @@ def maximum_diameter(vertices: np.ndarray) -> float:
     vertex, 0 for one.
     """
     v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
-    hull = _hull_or_none(v)
-    points = v[hull.vertices] if hull is not None else np.unique(v, axis=0)
-    return _max_pairwise_distance(points)
+    return _diameter_from(v, _hull_or_none(v))
 
 
 def convex_hull_measures(vertices: np.ndarray) -> tuple[float, float]:
@@ -293,7 +297,9 @@ def shape_features(
     with np.errstate(divide="ignore", invalid="ignore"):
         sphere_term = (36.0 * np.pi * volume**2) ** (1.0 / 3.0)
         lengths, eigenvalues = axis_lengths(centres, ddof=covariance_ddof)
-        hull_volume, hull_area = convex_hull_measures(used)
+        hull = _hull_or_none(used)
+        hull_volume = float(hull.volume) if hull is not None else np.nan
+        hull_area = float(hull.area) if hull is not None else np.nan
         axes = np.eye(3) if box_axes is None else np.asarray(box_axes, dtype=np.float64)
         if used.shape[0]:
             local = used @ axes
@@ -316,7 +322,7 @@ def shape_features(
             "spherical_disproportion": _ratio(area, float(sphere_term)),
             "sphericity": _ratio(float(sphere_term), area),
             "asphericity": _ratio(area, float(sphere_term)) - 1.0,
-            "maximum_3d_diameter": maximum_diameter(used),
+            "maximum_3d_diameter": _diameter_from(used, hull),
             "major_axis_length": float(lengths[0]),
             "minor_axis_length": float(lengths[1]),
             "least_axis_length": float(lengths[2]),

@@ -118,16 +118,19 @@ def weighted_moments(values: np.ndarray, weights: np.ndarray) -> tuple[float, fl
     total = float(np.sum(w))
     if x.size == 0 or not total > 0.0:
         return (np.nan, np.nan, np.nan, np.nan)
+    # Elementwise products and sums, not np.dot: BLAS dot products of long vectors
+    # can be far slower than numpy's own loops when other processes load the CPUs.
     p = w / total
-    mean = float(np.dot(p, x))
+    mean = float(np.sum(p * x))
     deviation = x - mean
-    m2 = float(np.dot(p, deviation**2))
+    squared = deviation * deviation
+    m2 = float(np.sum(p * squared))
     sd = float(np.sqrt(m2))
     scale = float(np.max(np.abs(x)))
     if sd <= _DEGENERATE_RELATIVE_SD * scale or sd == 0.0:
         return (mean, sd, 0.0, 0.0)
-    m3 = float(np.dot(p, deviation**3))
-    m4 = float(np.dot(p, deviation**4))
+    m3 = float(np.sum(p * squared * deviation))
+    m4 = float(np.sum(p * squared * squared))
     return (mean, sd, m3 / m2**1.5, m4 / m2**2 - 3.0)
 
 
