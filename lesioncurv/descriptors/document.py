@@ -70,7 +70,9 @@ def features_markdown() -> str:
         "Every lesion is one row with the same columns. This page lists the columns the",
         "descriptor stage contributes for the **default configuration**: "
         f"{len(SHAPE_FEATURES)} shape features and {len(curvature_columns)} curvature "
-        "descriptors. Identity, provenance and status columns are added by `extract`.",
+        "descriptors. Identity, provenance and status columns are added by `extract`,",
+        "which may also prefix these names (e.g. `shape_` for the shape features and the",
+        "surface's name for each surface's curvature descriptors).",
         "Column names depend only on the configuration (methods, percentiles, spectrum bins,",
         "prefix), never on the data; `curvature_descriptor_names(...)` lists them for any",
         "configuration, and `tests/data/expected_columns.txt` pins the default list.",
