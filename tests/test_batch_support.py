@@ -53,7 +53,8 @@ def fake_extract(mask, *, label=None, config=None, image=None, case_id=None):
             time.sleep(0.01)
         return []
     if "slow" in name:
-        time.sleep(float(re.search(r"slow([0-9.]+)", name).group(1)) if "slow0" in name else 0.3)
+        seconds = re.search(r"slow(\d+\.\d+|\d+)", name)
+        time.sleep(float(seconds.group(1)) if seconds else 0.3)
     found = re.search(r"lesions=(\d+)", name)
     lesions = int(found.group(1)) if found else 1
     seed = sum(name.encode())

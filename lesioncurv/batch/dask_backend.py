@@ -115,7 +115,7 @@ def run_on_dask(
                 pure=False,
             )
             futures[future] = case
-        for future in distributed.as_completed(list(futures)):
+        for future in distributed.as_completed(list(futures), loop=client.loop):
             case = futures[future]
             try:
                 result = future.result()

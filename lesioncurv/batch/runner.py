@@ -103,6 +103,7 @@ def _error_row(case: Case, error: str, elapsed: float) -> dict[str, Any]:
         "status": "error",
         "error": error,
         "source": case.mask,
+        "image": case.image,
         "label": case.label,
         "elapsed_s": elapsed,
         **case.extra,

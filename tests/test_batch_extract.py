@@ -1,0 +1,76 @@
+"""End to end: real masks through lesioncurv.rows.extract in worker processes."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import pytest
+from test_batch_support import read_rows
+
+from lesioncurv.batch import read_cases_csv, run_batch
+
+rows_module = pytest.importorskip("lesioncurv.rows")
+DATA = Path(__file__).resolve().parent / "data"
+
+
+def write_cases(folder: Path) -> Path:
+    """Write a PyRadiomics-style cases CSV over the shared test masks (relative paths)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    data = DATA
+    cases_csv = folder / "cases.csv"
+    rows = [
+        ("Image", "Mask", "Label", "Patient"),
+        (data / "ibsi/phantom.nii.gz", data / "ibsi/mask.nii.gz", "", "ibsi"),
+        (
+            data / "pyradiomics/breast1_image.nrrd",
+            data / "pyradiomics/breast1_label.nrrd",
+            "1",
+            "b1",
+        ),
+        ("", data / "pyradiomics/breast1_label.nrrd", "9", "absent-label"),
+        ("", "missing_label.nii.gz", "", "missing-file"),  # relative: next to the CSV
+        (data / "pyradiomics/breast1_image.nrrd", data / "ibsi/mask.nii.gz", "", "mismatch"),
+    ]
+    with open(cases_csv, "w", newline="") as handle:
+        csv.writer(handle).writerows(rows)
+    return cases_csv
+
+
+@pytest.fixture(scope="module")
+def serial_run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("extract")
+    cases_csv = write_cases(folder)
+    output = folder / "serial.csv"
+    summary = run_batch(read_cases_csv(cases_csv), output, jobs=1, progress=False)
+    return cases_csv, output, summary
+
+
+def test_real_masks_rows_and_error_rows(serial_run):
+    _, output, summary = serial_run
+    assert (summary.ok, summary.failed) == (2, 3)
+    rows = read_rows(output, drop_timing=False)
+    header = list(rows[0])
+    columns = rows_module.row_columns(None)
+    split = columns.index("elapsed_s")
+    assert header == columns[:split] + ["Patient"] + columns[split:]
+    by_patient = {row["Patient"]: row for row in rows}
+    assert by_patient["ibsi"]["status"] == "ok" and by_patient["b1"]["status"] == "ok"
+    assert float(by_patient["ibsi"]["shape_mesh_volume"]) > 0
+    assert math.isfinite(float(by_patient["b1"]["elapsed_s"]))
+    assert by_patient["absent-label"]["error"].startswith("LabelError: ")
+    assert by_patient["missing-file"]["error"].startswith("MaskFileError: ")
+    assert "missing_label.nii.gz" in by_patient["missing-file"]["error"]
+    assert by_patient["mismatch"]["error"].startswith("MaskGeometryError: ")
+    for row in rows:
+        if row["status"] == "error":
+            assert all(row[name] == "" for name in columns[split + 1 :])
+
+
+def test_real_masks_two_workers_equal_one(serial_run, tmp_path):
+    cases_csv, serial, _ = serial_run
+    output = tmp_path / "parallel.csv"
+    summary = run_batch(read_cases_csv(cases_csv), output, jobs=2, progress=False)
+    assert (summary.ok, summary.failed) == (2, 3)
+    assert read_rows(output) == read_rows(serial)

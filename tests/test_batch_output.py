@@ -1,0 +1,191 @@
+"""The batch CSV: exact numbers, pandas and csv parsing, resume after a torn write, conflicts."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_batch_support import FAKE_COLUMNS, fake_extract, make_cases, read_rows
+
+from lesioncurv.batch import OutputConflictError, format_cell, read_cases_csv, run_batch
+from lesioncurv.batch.csvio import ResultsFile
+
+NAMES = [f"{n:02d}_lesions={n % 3 + 1}.nii" for n in range(6)] + ["06_bad.nii"]
+
+
+def run(cases_csv: Path, output: Path, **options):
+    options.setdefault("jobs", 1)
+    return run_batch(
+        read_cases_csv(cases_csv),
+        output,
+        case_function=fake_extract,
+        columns=options.pop("columns", FAKE_COLUMNS),
+        progress=False,
+        **options,
+    )
+
+
+@pytest.fixture(scope="module")
+def clean_run(tmp_path_factory):
+    """A complete serial run: (cases CSV, output CSV)."""
+    folder = tmp_path_factory.mktemp("clean")
+    cases_csv = make_cases(folder, NAMES)
+    output = folder / "features.csv"
+    summary = run(cases_csv, output)
+    assert (summary.ok, summary.failed, summary.skipped) == (6, 1, 0)
+    return cases_csv, output
+
+
+@pytest.mark.parametrize(
+    "value",
+    [0.1, 1 / 3, 0.1 + 0.2, 1e-300, 5e-324, 1.7976931348623157e308, -0.0, 123456789.123456789],
+)
+def test_floats_round_trip_exactly(value):
+    for given in (value, np.float64(value)):
+        text = format_cell(given)
+        assert float(text) == value and math.copysign(1, float(text)) == math.copysign(1, value)
+    if abs(value) < 1e38:
+        assert float(format_cell(np.float32(value))) == float(np.float32(value))
+
+
+def test_special_values_and_types():
+    assert format_cell(math.nan) == "NaN"
+    assert format_cell(np.float64("nan")) == "NaN"
+    assert format_cell(math.inf) == "Inf" and format_cell(-np.inf) == "-Inf"
+    assert format_cell(None) == ""
+    assert format_cell(True) == "True" and format_cell(np.bool_(False)) == "False"
+    assert format_cell(np.int64(3)) == "3" and format_cell(7) == "7"
+    assert format_cell("a\nb\r\nc") == "a b c"  # one record per line, always
+
+
+def test_output_parses_with_csv_module_one_header_error_rows_empty(clean_run):
+    _, output = clean_run
+    lines = output.read_text(encoding="utf-8").split("\n")
+    assert lines[-1] == ""  # ends with a newline
+    with open(output, newline="", encoding="utf-8") as handle:
+        records = list(csv.reader(handle))
+    header = records[0]
+    assert header[:7] == ["case_id", "status", "error", "source", "label", "component", "Reader"]
+    assert header[7] == "elapsed_s" and header[8:] == FAKE_COLUMNS[7:]
+    assert sum(record == header for record in records) == 1
+    assert all(len(record) == len(header) for record in records)
+    assert len(records) - 1 == sum(n % 3 + 1 for n in range(6)) + 1  # one row per lesion
+    rows = [dict(zip(header, record, strict=True)) for record in records[1:]]
+    errors = [row for row in rows if row["status"] == "error"]
+    assert [row["case_id"] for row in errors] == ["7_06_bad"]
+    assert errors[0]["error"].startswith("LabelError: ")
+    assert all(errors[0][name] == "" for name in FAKE_COLUMNS[7:])
+    assert errors[0]["Reader"] == "reader0"  # extra columns are in error rows too
+    for row in rows:
+        if row["status"] == "ok":
+            expected = fake_extract(row["source"], case_id=row["case_id"])[
+                int(row["component"]) - 1
+            ]
+            assert float(row["volume"]) == expected["volume"]
+            assert float(row["ratio"]) == expected["ratio"]
+            assert row["note"] == 'comma, "quote" newline'
+
+
+def test_output_parses_with_pandas_exactly(clean_run):
+    pandas = pytest.importorskip("pandas")
+    _, output = clean_run
+    frame = pandas.read_csv(output)  # pandas' default parser, as users call it
+    ok = frame[frame["status"] == "ok"]
+    for _, row in ok.iterrows():
+        expected = fake_extract(row["source"], case_id=row["case_id"])[int(row["component"]) - 1]
+        assert row["volume"] == expected["volume"] and row["ratio"] == expected["ratio"]
+        if math.isnan(expected["tiny"]):
+            assert math.isnan(row["tiny"])  # "NaN" reads back as NaN
+        else:
+            assert row["tiny"] == expected["tiny"]
+    errors = frame[frame["status"] == "error"]
+    assert len(errors) == 1 and errors[FAKE_COLUMNS[7:]].isna().all(axis=None)
+    assert frame["volume"].dtype == np.float64
+
+
+def test_resume_drops_torn_line_and_the_block_before_it(clean_run, tmp_path):
+    cases_csv, clean = clean_run
+    text = clean.read_text(encoding="utf-8")
+    lines = text.split("\n")
+    # Cut inside the first line of the 4th case's block (case blocks: 1,2,3,1,2,3,1 lines).
+    cut_line = 1 + 1 + 2 + 3
+    torn = "\n".join(lines[:cut_line]) + "\n" + lines[cut_line][:25]
+    output = tmp_path / "features.csv"
+    output.write_text(torn, encoding="utf-8")
+    summary = run(cases_csv, output, log_file=tmp_path / "log.txt")
+    # cases 1 and 2 survive; case 3 (before the torn line) and the rest run again
+    assert (summary.skipped, summary.ok, summary.failed) == (2, 4, 1)
+    assert read_rows(output) == read_rows(clean)
+    assert "dropped a partial last line" in (tmp_path / "log.txt").read_text()
+
+
+def test_resume_reruns_failed_cases_and_skips_finished(tmp_path):
+    names = ["a_lesions=2.nii", "b_slow0.5.nii", "c.nii"]
+    cases_csv = make_cases(tmp_path, names)
+    output = tmp_path / "features.csv"
+    first = run(cases_csv, output, case_timeout=0.2)
+    assert (first.ok, first.failed) == (2, 1)
+    timed_out = [row for row in read_rows(output) if row["status"] == "error"]
+    assert timed_out[0]["error"].startswith("Timeout: ")
+    second = run(cases_csv, output)
+    assert (second.ok, second.failed, second.skipped) == (1, 0, 2)
+    assert second.all_ok
+    assert [row["status"] for row in read_rows(output)] == ["ok"] * 4
+    third = run(cases_csv, output)
+    assert (third.ok, third.failed, third.skipped) == (0, 0, 3)
+
+
+def test_rows_of_cases_missing_from_the_list_are_kept(tmp_path):
+    cases_csv = make_cases(tmp_path, ["a.nii", "b.nii", "c_bad.nii"])
+    output = tmp_path / "features.csv"
+    run(cases_csv, output)
+    fewer = read_cases_csv(cases_csv)[:1]
+    run_batch(fewer, output, case_function=fake_extract, columns=FAKE_COLUMNS, jobs=1)
+    assert [row["case_id"] for row in read_rows(output)] == ["1_a", "2_b", "3_c_bad"]
+
+
+def test_changed_columns_or_config_are_refused(clean_run, tmp_path):
+    cases_csv, clean = clean_run
+    output = tmp_path / "features.csv"
+    run(cases_csv, output, config={"normals": "tip"})
+    before = output.read_bytes()
+    with pytest.raises(OutputConflictError, match="other columns"):
+        run(cases_csv, output, columns=[*FAKE_COLUMNS, "extra_feature"])
+    with pytest.raises(OutputConflictError, match="another configuration .*normals"):
+        run(cases_csv, output, config={"normals": "angle"})
+    assert output.read_bytes() == before  # nothing was mixed in
+    fresh = run(cases_csv, output, config={"normals": "angle"}, resume=False)
+    assert fresh.skipped == 0 and read_rows(output) == read_rows(clean)
+
+
+def test_header_checked_even_without_sidecar(clean_run, tmp_path):
+    cases_csv, clean = clean_run
+    output = tmp_path / "features.csv"
+    output.write_bytes(clean.read_bytes().replace(b"n_lesions", b"n_lesion", 1))
+    with pytest.raises(OutputConflictError, match="column 9 is 'n_lesion'"):
+        run(cases_csv, output)
+
+
+def test_corrupt_middle_line_is_refused(clean_run, tmp_path):
+    cases_csv, clean = clean_run
+    output = tmp_path / "features.csv"
+    lines = clean.read_text(encoding="utf-8").split("\n")
+    lines[3] = "garbage"
+    output.write_text("\n".join(lines), encoding="utf-8")
+    with pytest.raises(OutputConflictError, match="line 4: 1 cells"):
+        run(cases_csv, output)
+
+
+def test_second_writer_is_locked_out(tmp_path):
+    output = tmp_path / "features.csv"
+    options = {"config": None, "version": "x", "resume": True, "case_ids": []}
+    first = ResultsFile.open(output, list(FAKE_COLUMNS), **options)
+    try:
+        with pytest.raises(OutputConflictError, match="another batch is writing"):
+            ResultsFile.open(output, list(FAKE_COLUMNS), **options)
+    finally:
+        first.close()
+    ResultsFile.open(output, list(FAKE_COLUMNS), **options).close()  # released on close

@@ -1,0 +1,135 @@
+"""Resume after real signals: Ctrl-C (SIGINT), SIGKILL of the batch, SIGKILL of a worker.
+
+Each test runs the batch in a subprocess, interrupts it mid-run, re-runs the
+same command and compares the result with a clean serial run: exactly one row
+per lesion, nothing duplicated or lost, no torn line.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from test_batch_support import FAKE_COLUMNS, fake_extract, make_cases, read_rows
+
+from lesioncurv.batch import read_cases_csv, run_batch
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+TESTS = Path(__file__).resolve().parent
+NAMES = [f"{n:02d}_slow0.15_lesions={n % 3 + 1}.nii" for n in range(12)]
+SCRIPT = """
+import sys
+sys.path[:0] = {paths!r}
+from test_batch_support import FAKE_COLUMNS, fake_extract
+from lesioncurv.batch import run_batch
+summary = run_batch({cases!r}, {output!r}, jobs=2, case_function=fake_extract,
+                    columns=FAKE_COLUMNS, progress=False)
+print(summary, flush=True)
+sys.exit(0 if summary.all_ok else 1)
+"""
+
+
+def start_batch(cases_csv: Path, output: Path) -> subprocess.Popen[str]:
+    script = SCRIPT.format(
+        paths=[str(REPOSITORY), str(TESTS)], cases=str(cases_csv), output=str(output)
+    )
+    return subprocess.Popen(
+        [sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+
+
+def wait_for_data_lines(output: Path, count: int, process: subprocess.Popen[str]) -> None:
+    """Wait until the output holds ``count`` rows (the batch is mid-run)."""
+    for _ in range(600):
+        if output.exists() and output.read_bytes().count(b"\n") > count:
+            return
+        assert process.poll() is None, process.communicate()
+        time.sleep(0.05)
+    raise AssertionError("the batch wrote no rows")
+
+
+def assert_whole_blocks(output: Path) -> set[str]:
+    """Check the output has no torn line and no repeated case; return the finished case ids."""
+    data = output.read_bytes()
+    assert data.endswith(b"\n")
+    with open(output, newline="", encoding="utf-8") as handle:
+        records = list(csv.reader(handle))
+    assert all(len(record) == len(records[0]) for record in records)
+    blocks: list[str] = []
+    for record in records[1:]:
+        if not blocks or blocks[-1] != record[0]:
+            blocks.append(record[0])
+    assert len(blocks) == len(set(blocks))
+    return set(blocks)
+
+
+@pytest.fixture(scope="module")
+def cases_and_clean(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("signals")
+    cases_csv = make_cases(folder, NAMES)
+    clean = folder / "clean.csv"
+    run_batch(
+        read_cases_csv(cases_csv),
+        clean,
+        jobs=1,
+        case_function=fake_extract,
+        columns=FAKE_COLUMNS,
+        progress=False,
+    )
+    return cases_csv, clean
+
+
+@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGKILL, signal.SIGTERM])
+def test_interrupted_batch_resumes_to_the_clean_result(cases_and_clean, tmp_path, signal_number):
+    cases_csv, clean = cases_and_clean
+    output = tmp_path / "features.csv"
+    process = start_batch(cases_csv, output)
+    wait_for_data_lines(output, 4, process)
+    process.send_signal(signal_number)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode != 0
+    if signal_number != signal.SIGKILL:
+        assert "KeyboardInterrupt" in stderr  # a clean stop, not a crash
+    finished = assert_whole_blocks(output)
+    assert 0 < len(finished) < len(NAMES)
+
+    rerun = start_batch(cases_csv, output)
+    stdout, stderr = rerun.communicate(timeout=120)
+    assert rerun.returncode == 0, stderr
+    assert f"{len(finished)} skipped" in stdout
+    assert read_rows(output) == read_rows(clean)
+
+
+def test_killed_worker_is_an_error_row_then_resumes(cases_and_clean, tmp_path):
+    cases_csv, clean = cases_and_clean
+    output = tmp_path / "features.csv"
+    process = start_batch(cases_csv, output)
+    wait_for_data_lines(output, 2, process)
+    children = set()
+    for task in Path(f"/proc/{process.pid}/task").iterdir():
+        children.update(int(pid) for pid in (task / "children").read_text().split())
+    assert children
+    victim = min(children)
+    os.kill(victim, signal.SIGKILL)
+    stdout, _ = process.communicate(timeout=120)
+    assert process.returncode == 1 and "1 failed" in stdout
+    rows = read_rows(output)
+    crashed = [row for row in rows if row["status"] == "error"]
+    assert len(crashed) == 1
+    assert crashed[0]["error"] == (
+        "WorkerCrashed: worker process died while running the case (killed by SIGKILL)"
+    )
+
+    rerun = start_batch(cases_csv, output)
+    stdout, stderr = rerun.communicate(timeout=120)
+    assert rerun.returncode == 0, stderr
+    assert f"1 ok, 0 failed, {len(NAMES) - 1} skipped" in stdout
+    assert read_rows(output) == read_rows(clean)
