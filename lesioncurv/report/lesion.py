@@ -1,0 +1,360 @@
+"""The one-lesion report: surface coloured by curvature, spectra of every method, key values.
+
+:func:`lesion_report_data` runs the pipeline once (the same numbers the CSV
+row holds, via :func:`lesioncurv.rows.extract`, plus the per-vertex fields of
+the configured surface); :func:`lesion_figure` draws them; :func:`key_values`
+is the short list of descriptors shown on the figure and in the HTML table.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lesioncurv.config import load_config
+from lesioncurv.curvature import curvatures, kappa_gaussian, shape_index
+from lesioncurv.errors import LabelError
+from lesioncurv.read import Mask, read_mask
+from lesioncurv.report.render import VIEWS, draw_mesh
+from lesioncurv.rows import extract
+from lesioncurv.surface import Surface, surface_from_mask
+
+__all__ = [
+    "GAUSSIAN_FIELDS",
+    "MEAN_FIELDS",
+    "LesionReportData",
+    "key_values",
+    "lesion_figure",
+    "lesion_report_data",
+]
+
+#: Mean-curvature fields and their legend names, the paper's method first.
+MEAN_FIELDS: tuple[tuple[str, str], ...] = (
+    ("H_triangular", "triangular"),
+    ("H_laplace_beltrami", "Laplace-Beltrami"),
+    ("H_concentrated", "concentrated"),
+    ("H_barycentric", "barycentric"),
+)
+#: Gaussian-curvature fields and their legend names.
+GAUSSIAN_FIELDS: tuple[tuple[str, str], ...] = (
+    ("G_triangular", "triangular"),
+    ("G_vertex", "vertex (angle deficit)"),
+)
+
+
+@dataclass(frozen=True)
+class LesionReportData:
+    """Everything one lesion report shows.
+
+    ``row`` is the lesion's CSV row (:func:`lesioncurv.rows.extract`),
+    ``rows`` every lesion's row of the mask, ``surface`` the mesh of the
+    first configured surface (named ``surface_name``) and ``fields`` its
+    per-vertex curvatures (:func:`lesioncurv.curvature.curvatures`).
+    """
+
+    row: dict[str, Any]
+    rows: list[dict[str, Any]]
+    surface: Surface
+    surface_name: str
+    fields: dict[str, np.ndarray]
+
+    @property
+    def r_eq(self) -> float:
+        """Return the equivalent-sphere radius (mm) used for size normalisation."""
+        return float(self.row["shape_r_eq"])
+
+
+def lesion_report_data(
+    mask: Any,
+    *,
+    label: int | None = None,
+    config: Mapping[str, Any] | str | Path | None = None,
+) -> LesionReportData:
+    """Return the data of a lesion report for the largest lesion of a mask (or of ``label``).
+
+    Parameters
+    ----------
+    mask : path, Mask or image
+        Anything :func:`lesioncurv.read_mask` accepts.
+    label : int, optional
+        Label to describe (default: the configuration's labels, else every
+        nonzero label). When several lesions qualify, the report shows the
+        largest by mesh volume; ``rows`` still lists all of them.
+    config : mapping, path or None
+        Extraction configuration; its first surface is the one drawn.
+
+    Raises
+    ------
+    LesioncurvError
+        Unreadable mask, absent label, or no surface for any lesion.
+    """
+    config = load_config(config)
+    mask = mask if isinstance(mask, Mask) else read_mask(mask)
+    rows = extract(mask, label=label, config=config)
+    scale = config["surfaces"][0]
+    labels: list[int | None] = [label] if label is not None else (config["labels"] or [None])
+    surfaces: dict[tuple[int, int], Surface] = {}
+    for wanted in labels:
+        for surface in surface_from_mask(
+            mask,
+            label=wanted,
+            components=config["components"],
+            mode=scale["mode"],
+            options=scale["options"],
+        ):
+            surfaces[(surface.label, surface.component)] = surface
+    drawable = [row for row in rows if (row["label"], row["component"]) in surfaces]
+    if not drawable:
+        raise LabelError(
+            f"{mask.source}: surface mode {scale['mode']!r} gave no surface for any lesion"
+        )
+    row = max(drawable, key=lambda r: float(r["shape_mesh_volume"]))
+    surface = surfaces[(row["label"], row["component"])]
+    fields = curvatures(
+        surface.vertices,
+        surface.faces,
+        normals=config["normals"],
+        weighting=config["weighting"],
+        normal_iterations=config["normal_iterations"],
+    )
+    return LesionReportData(
+        row=row, rows=rows, surface=surface, surface_name=scale["name"], fields=fields
+    )
+
+
+def _format(value: Any) -> str:
+    if isinstance(value, str):
+        return value
+    number = float(value)
+    if not np.isfinite(number):
+        return "NaN"
+    if number != 0 and (abs(number) >= 1e4 or abs(number) < 1e-3):
+        return f"{number:.3e}"
+    return f"{number:.4g}"
+
+
+def key_values(row: Mapping[str, Any], *, surface_name: str) -> list[tuple[str, str, str]]:
+    """Return ``(description, column, formatted value)`` of the key descriptors of a row.
+
+    Shape features come from the ``shape_*`` columns; curvature percentiles
+    are the size-normalised ``H·R_eq`` (dimensionless, 1 on a sphere) of the
+    surface ``surface_name``, for every percentile the row holds. Columns
+    absent from the row (e.g. a method not configured) are left out.
+    """
+    s = f"{surface_name}_"
+    wanted: list[tuple[str, str]] = [
+        ("volume (mm³)", "shape_mesh_volume"),
+        ("surface area (mm²)", "shape_surface_area"),
+        ("sphericity", "shape_sphericity"),
+        ("R_eq (mm)", "shape_r_eq"),
+        ("max 3-D diameter (mm)", "shape_maximum_3d_diameter"),
+        ("elongation", "shape_elongation"),
+        ("flatness", "shape_flatness"),
+        ("faces / vertices", ""),
+        ("triangular H·R_eq mean", f"{s}triangular_H_norm_mean"),
+    ]
+    percentile_columns = sorted(
+        column
+        for column in row
+        if column.startswith(f"{s}triangular_H_norm_p") and column[-1].isdigit()
+    )
+    wanted += [
+        (f"triangular H·R_eq {column.rsplit('_', 1)[1]}", column) for column in percentile_columns
+    ]
+    wanted += [
+        ("Laplace-Beltrami H·R_eq p50", f"{s}laplace_beltrami_H_norm_p50"),
+        ("Laplace-Beltrami H·R_eq p95", f"{s}laplace_beltrami_H_norm_p95"),
+        ("triangular κ_G·R_eq p50", f"{s}triangular_kappa_G_norm_p50"),
+        ("triangular bending energy", f"{s}triangular_bending_energy"),
+        ("cap / saddle fraction (triangular)", ""),
+    ]
+    out: list[tuple[str, str, str]] = []
+    for description, column in wanted:
+        if description == "faces / vertices":
+            faces, vertices = row.get(f"{s}n_faces"), row.get(f"{s}n_vertices")
+            if faces is not None and vertices is not None:
+                out.append((description, f"{s}n_faces, {s}n_vertices", f"{faces} / {vertices:.0f}"))
+        elif description.startswith("cap / saddle"):
+            cap = row.get(f"{s}triangular_class_cap_fraction")
+            saddle = row.get(f"{s}triangular_class_saddle_fraction")
+            if cap is not None and saddle is not None:
+                out.append(
+                    (
+                        description,
+                        f"{s}triangular_class_cap_fraction, ..._saddle_fraction",
+                        f"{_format(cap)} / {_format(saddle)}",
+                    )
+                )
+        elif column in row:
+            out.append((description, column, _format(row[column])))
+    return out
+
+
+def _area_density(
+    values: np.ndarray, area: np.ndarray, edges: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """Return the area-weighted density on ``edges`` and the area fraction outside them."""
+    finite = np.isfinite(values)
+    total = float(area[finite].sum())
+    if total <= 0:
+        return np.zeros(len(edges) - 1), float("nan")
+    counts, _ = np.histogram(values[finite], bins=edges, weights=area[finite])
+    outside = 1.0 - float(counts.sum()) / total
+    return counts / total / np.diff(edges), outside
+
+
+def _spectrum_axis(config_edges: list[float] | None) -> np.ndarray:
+    # The CSV's bins are coarse (0.5); the picture uses 4x finer bins on the same range.
+    low, high = (config_edges[0], config_edges[-1]) if config_edges else (-5.0, 5.0)
+    return np.linspace(low, high, 4 * (len(config_edges) - 1 if config_edges else 20) + 1)
+
+
+def _plot_spectra(
+    ax: Any,
+    fields: Mapping[str, np.ndarray],
+    names: tuple[tuple[str, str], ...],
+    *,
+    r_eq: float,
+    edges: np.ndarray,
+    gaussian: bool,
+    title: str,
+) -> None:
+    area = fields["vertex_area"]
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    for key, legend in names:
+        if key not in fields:
+            continue
+        values = kappa_gaussian(fields[key]) if gaussian else fields[key]
+        density, outside = _area_density(values * r_eq, area, edges)
+        extra = f" ({100 * outside:.0f}% off axis)" if outside >= 0.005 else ""
+        ax.step(centres, density, where="mid", lw=1.6, label=f"{legend}{extra}")
+    ax.axvline(1.0, color="0.3", lw=0.8, ls="--")
+    ax.axvline(0.0, color="0.6", lw=0.6, ls=":")
+    ax.set_xlim(edges[0], edges[-1])
+    # Log scale: a flat terrace puts half the area in one bin at 0, which on a
+    # linear axis flattens every other feature of the spectrum.
+    ax.set_yscale("log")
+    ax.set_ylim(bottom=1e-3)
+    symbol = "κ_G" if gaussian else "H"
+    ax.set_xlabel(f"{symbol}·R_eq  (dimensionless; sphere = 1, dashed)")
+    ax.set_ylabel("area fraction per unit")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=7, loc="upper left", frameon=False)
+
+
+def _colour_limit(values: np.ndarray, area: np.ndarray) -> float:
+    """Return a symmetric colour limit: the area-weighted 95th percentile of |values|, ≥ 2."""
+    finite = np.isfinite(values)
+    if not finite.any():
+        return 2.0
+    magnitude = np.abs(values[finite])
+    order = np.argsort(magnitude)
+    cumulative = np.cumsum(area[finite][order])
+    p95 = magnitude[order][np.searchsorted(cumulative, 0.95 * cumulative[-1])]
+    return float(max(2.0, np.ceil(p95)))
+
+
+def lesion_figure(
+    data: LesionReportData, *, config: Mapping[str, Any] | str | Path | None = None
+) -> Any:
+    """Return a matplotlib ``Figure`` of one lesion report (not attached to pyplot).
+
+    Top row: triangular H·R_eq on the surface from three viewpoints. Middle:
+    Laplace-Beltrami H·R_eq (same colour scale) and the triangular shape
+    index. Bottom: area-weighted spectra of H·R_eq for the four mean methods
+    and of κ_G·R_eq for the two Gaussian methods. Right: key descriptors.
+    """
+    from matplotlib import colormaps
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure
+
+    config = load_config(config)
+    surface, fields, r_eq = data.surface, data.fields, data.r_eq
+    v, f = surface.vertices, surface.faces
+    area = fields["vertex_area"]
+    h_tri = fields["H_triangular"] * r_eq
+    h_lb = fields["H_laplace_beltrami"] * r_eq
+    shape = shape_index(fields["k1_triangular"], fields["k2_triangular"])
+    limit = _colour_limit(h_tri, area)
+    h_norm, h_cmap = Normalize(-limit, limit), colormaps["RdBu_r"]
+    s_norm, s_cmap = Normalize(-1.0, 1.0), colormaps["Spectral_r"]
+
+    fig = Figure(figsize=(14.0, 12.5), dpi=100, layout="constrained")
+    grid = fig.add_gridspec(3, 3, height_ratios=(1.0, 1.0, 0.85))
+    top = []
+    for column, (title, elevation, azimuth) in enumerate(VIEWS):
+        ax = fig.add_subplot(grid[0, column], projection="3d")
+        draw_mesh(ax, v, f, h_tri, cmap=h_cmap, norm=h_norm, elevation=elevation, azimuth=azimuth)
+        ax.set_title(f"triangular H·R_eq — {title} view", fontsize=10)
+        if abs(elevation) > 80:  # looking down the z axis: its ticks would pile up
+            ax.set_zticks([])
+            ax.set_zlabel("")
+        top.append(ax)
+    fig.colorbar(ScalarMappable(h_norm, h_cmap), ax=top, shrink=0.7, label="H·R_eq (convex > 0)")
+    title, elevation, azimuth = VIEWS[0]
+    ax_lb = fig.add_subplot(grid[1, 0], projection="3d")
+    draw_mesh(ax_lb, v, f, h_lb, cmap=h_cmap, norm=h_norm, elevation=elevation, azimuth=azimuth)
+    ax_lb.set_title("Laplace-Beltrami H·R_eq (same scale)", fontsize=10)
+    ax_si = fig.add_subplot(grid[1, 1], projection="3d")
+    draw_mesh(ax_si, v, f, shape, cmap=s_cmap, norm=s_norm, elevation=elevation, azimuth=azimuth)
+    ax_si.set_title("triangular shape index", fontsize=10)
+    fig.colorbar(
+        ScalarMappable(s_norm, s_cmap),
+        ax=[ax_si],
+        shrink=0.7,
+        label="shape index (−1 cup, 0 saddle, +1 cap)",
+    )
+
+    spectrum = config["spectrum"]
+    h_edges = _spectrum_axis(spectrum.get("H", {}).get("normalised"))
+    g_edges = _spectrum_axis(spectrum.get("kappa_G", {}).get("normalised"))
+    _plot_spectra(
+        fig.add_subplot(grid[2, 0]),
+        fields,
+        MEAN_FIELDS,
+        r_eq=r_eq,
+        edges=h_edges,
+        gaussian=False,
+        title="mean-curvature spectra (area-weighted)",
+    )
+    _plot_spectra(
+        fig.add_subplot(grid[2, 1]),
+        fields,
+        GAUSSIAN_FIELDS,
+        r_eq=r_eq,
+        edges=g_edges,
+        gaussian=True,
+        title="Gaussian-curvature spectra, κ_G = sign(G)·√|G|",
+    )
+
+    panel = fig.add_subplot(grid[1:, 2])
+    panel.axis("off")
+    row = data.row
+    identity = [
+        f"source: {Path(str(row['source'])).name}",
+        f"label {row['label']}, component {row['component']}"
+        + (f"  (largest of {len(data.rows)} lesions)" if len(data.rows) > 1 else ""),
+        f"surface '{data.surface_name}': mode {surface.mode}",
+        f"voxel spacing (mm): {row['spacing_i']:.3g} × {row['spacing_j']:.3g} × "
+        f"{row['spacing_k']:.3g}",
+        f"normals {row['normals']}, weighting {row['weighting']}",
+        "",
+    ]
+    lines = identity + [
+        f"{description:<36s}{value:>12s}"
+        for description, _, value in key_values(row, surface_name=data.surface_name)
+    ]
+    if row.get("warnings"):
+        lines += ["", f"warnings: {row['warnings']}"]
+    panel.text(0.0, 1.0, "\n".join(lines), va="top", ha="left", family="monospace", fontsize=8.5)
+    panel.set_title("key descriptors (the CSV row's values)", fontsize=10, loc="left")
+    fig.suptitle(
+        f"lesioncurv lesion report — {Path(str(row['source'])).name}, label {row['label']}",
+        fontsize=13,
+    )
+    return fig

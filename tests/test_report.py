@@ -1,0 +1,146 @@
+"""Reports (issue 5): lesion and cohort pictures are real pictures, HTML embeds them, CLI codes."""
+
+from __future__ import annotations
+
+import base64
+import csv
+import re
+from pathlib import Path
+
+import matplotlib.image
+import numpy as np
+import pytest
+
+from lesioncurv.cli import main
+from lesioncurv.errors import ConfigError
+from lesioncurv.report import write_report
+from lesioncurv.report.render import cluster_decimate
+from phantoms import meshes
+
+DATA = Path(__file__).parent / "data"
+BREAST = DATA / "pyradiomics" / "breast1_label.nrrd"
+IBSI_MASK = DATA / "ibsi" / "mask.nii.gz"
+PHANTOM = Path(__file__).parent.parent / "phantoms" / "data" / "spiculated_aniso.nii.gz"
+
+
+def _assert_real_picture(path: Path, *, min_height: int, min_width: int) -> np.ndarray:
+    """Read a PNG back and check it is a picture, not a blank or one-colour canvas."""
+    image = matplotlib.image.imread(path)
+    assert image.ndim == 3 and image.shape[2] in (3, 4)
+    height, width = image.shape[:2]
+    assert height >= min_height and width >= min_width, image.shape
+    rgb = np.rint(image[..., :3] * 255).astype(np.int64)
+    assert rgb.std() > 10  # not uniform
+    packed = (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
+    assert np.unique(packed).size > 200  # shaded surfaces and several colour maps
+    # a good share of the canvas is not white background
+    assert (packed != 0xFFFFFF).mean() > 0.1
+    return image
+
+
+@pytest.fixture(scope="module")
+def lesion_png(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_report(BREAST, tmp_path_factory.mktemp("lesion") / "report.png")
+
+
+def test_lesion_png_is_a_real_picture(lesion_png: Path) -> None:
+    image = _assert_real_picture(lesion_png, min_height=1000, min_width=1200)
+    rgb = image[..., :3]
+    # the diverging map shows both signs: clearly red and clearly blue pixels exist
+    red = (rgb[..., 0] > 0.6) & (rgb[..., 2] < 0.4)
+    blue = (rgb[..., 2] > 0.6) & (rgb[..., 0] < 0.4)
+    assert red.sum() > 500 and blue.sum() > 50
+
+
+def test_lesion_report_of_a_spiculated_phantom(tmp_path: Path) -> None:
+    output = write_report(PHANTOM, tmp_path / "sub" / "phantom.png", label=1)
+    assert output == tmp_path / "sub" / "phantom.png"
+    _assert_real_picture(output, min_height=1000, min_width=1200)
+
+
+def test_lesion_html_embeds_the_png_and_the_values(tmp_path: Path) -> None:
+    output = write_report(BREAST, tmp_path / "report.html")
+    page = output.read_text(encoding="utf-8")
+    assert "<img" in page
+    match = re.search(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', page)
+    assert match is not None
+    png = base64.b64decode(match.group(1))
+    assert png.startswith(b"\x89PNG\r\n\x1a\n")
+    (tmp_path / "embedded.png").write_bytes(png)
+    _assert_real_picture(tmp_path / "embedded.png", min_height=1000, min_width=1200)
+    assert "shape_sphericity" in page and "raw_triangular_H_norm_p95" in page
+
+
+def test_cli_report_mask_exit_zero(tmp_path: Path) -> None:
+    output = tmp_path / "cli.png"
+    assert main(["report", str(BREAST), "-o", str(output)]) == 0
+    assert output.stat().st_size > 10_000
+
+
+def test_cli_report_unknown_suffix_is_a_usage_error(tmp_path: Path) -> None:
+    assert main(["report", str(BREAST), "-o", str(tmp_path / "report.jpeg2000")]) == 2
+
+
+def test_cli_report_absent_label_fails(tmp_path: Path) -> None:
+    assert main(["report", str(BREAST), "--label", "7", "-o", str(tmp_path / "x.png")]) == 1
+
+
+@pytest.fixture(scope="module")
+def features_csv(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small features CSV made by ``lesioncurv extract``, with a ``class`` column added."""
+    folder = tmp_path_factory.mktemp("cohort")
+    config = folder / "fast.yaml"
+    config.write_text("methods: [triangular, laplace_beltrami, vertex]\ndirections: false\n")
+    extracted = folder / "extracted.csv"
+    code = main(
+        ["extract", str(IBSI_MASK), str(BREAST), str(PHANTOM), "-o", str(extracted)]
+        + ["--config", str(config), "-q", "--jobs", "1"]
+    )
+    assert code == 0
+    with extracted.open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    header = list(rows[0])
+    classes = ["benign", "malignant", "malignant"]
+    labelled = folder / "features.csv"
+    with labelled.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=[*header, "class"])
+        writer.writeheader()
+        for row, name in zip(rows, classes, strict=True):
+            writer.writerow({**row, "class": name})
+    return labelled
+
+
+def test_cohort_png_is_a_real_picture(features_csv: Path, tmp_path: Path) -> None:
+    output = write_report(features_csv, tmp_path / "cohort.png")
+    _assert_real_picture(output, min_height=700, min_width=1000)
+
+
+def test_cli_cohort_columns_and_html(features_csv: Path, tmp_path: Path) -> None:
+    output = tmp_path / "cohort.html"
+    columns = ["shape_sphericity", "raw_triangular_H_norm_p95"]
+    assert main(["report", str(features_csv), "-o", str(output), "--columns", *columns]) == 0
+    page = output.read_text(encoding="utf-8")
+    assert "<img" in page and "malignant" in page and "raw_triangular_H_norm_p95" in page
+
+
+def test_cohort_unknown_column_is_a_config_error(features_csv: Path, tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="not_a_column"):
+        write_report(features_csv, tmp_path / "x.png", columns=["not_a_column"])
+    assert (
+        main(["report", str(features_csv), "-o", str(tmp_path / "x.png"), "--columns", "nope"]) == 2
+    )
+
+
+def test_cluster_decimation_meets_the_budget_and_keeps_orientation() -> None:
+    v, f = meshes.icosphere(5, radius=10.0)  # 20 480 faces
+    values = v[:, 2].copy()
+    small_v, small_f, small_values = cluster_decimate(v, f, values, max_faces=3000)
+    assert 500 < len(small_f) <= 3000
+    tri = small_v[small_f]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    outward = np.einsum("ij,ij->i", normals, tri.mean(axis=1)) > 0
+    assert outward.mean() > 0.97
+    # merged values stay within the range of the originals
+    assert small_values.min() >= values.min() and small_values.max() <= values.max()
+    same = cluster_decimate(v, f, values, max_faces=len(f))
+    assert same[1] is f
