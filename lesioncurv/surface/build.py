@@ -11,6 +11,7 @@ from lesioncurv.errors import LabelError
 from lesioncurv.read import Mask, read_mask
 from lesioncurv.read.io import MaskSource
 from lesioncurv.surface.canonical import canonicalise, crop_affine
+from lesioncurv.surface.conditioning import collapse_short_edges
 from lesioncurv.surface.modes import DEFAULT_SURFACE_MODE, SURFACE_MODES, run_mode
 from lesioncurv.surface.topology import check_closed_manifold, signed_volume
 from lesioncurv.surface.types import Surface
@@ -83,6 +84,7 @@ def surface_from_mask(
     mode: str = DEFAULT_SURFACE_MODE,
     connectivity: int = 2,
     options: Mapping[str, float] | None = None,
+    min_edge_fraction: float = 0.0,
     validate: bool = True,
 ) -> list[Surface]:
     """Return the outward-oriented closed surfaces of a mask's lesions, one per label or component.
@@ -109,6 +111,10 @@ def surface_from_mask(
         corner, so with 3 such voxels are one component but separate sheets.
     options : mapping, optional
         Mode parameters in physical units (see :data:`SURFACE_MODES`).
+    min_edge_fraction : float
+        Mesh conditioning: collapse edges shorter than this fraction of the
+        smallest voxel spacing (0 = off), keeping the closed manifold (see
+        :func:`lesioncurv.surface.conditioning.collapse_short_edges`).
     validate : bool
         Check every mesh is a closed oriented 2-manifold with positive volume
         (raises :class:`~lesioncurv.errors.MeshError` otherwise; that would be
@@ -169,6 +175,10 @@ def surface_from_mask(
                 options=options,
             )
             world = vertices @ region_affine[:3, :3].T + region_affine[:3, 3]
+            if min_edge_fraction > 0:
+                world, faces = collapse_short_edges(
+                    world, faces, min_length=min_edge_fraction * float(mask_object.spacing.min())
+                )
             if np.linalg.det(region_affine[:3, :3]) < 0:
                 # A reflected index→world map turns outward index faces inward.
                 faces = np.ascontiguousarray(faces[:, ::-1])

@@ -11,8 +11,17 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
-from lesioncurv.surface.marching import binary_surface
+from lesioncurv.surface.conditioning import clear_level
+from lesioncurv.surface.levelset import (
+    fine_factors,
+    signed_distance,
+    upsample,
+)
+from lesioncurv.surface.marching import binary_surface, level_set_surface
+from lesioncurv.surface.remesh import FieldSampler, relax_onto_level_set
+from lesioncurv.surface.smoothing import taubin_smooth
 
 __all__ = ["DEFAULT_SURFACE_MODE", "SURFACE_MODES", "SurfaceMode", "run_mode"]
 
@@ -30,17 +39,232 @@ class SurfaceMode:
 
 
 def _raw(region: np.ndarray, spacing: np.ndarray, *, connectivity: int, **_: float) -> MeshResult:
-    """Return the level-0.5 marching-cubes mesh of the padded binary region."""
+    """Return the level-0.5 marching-cubes mesh of the binary region (the paper's setting)."""
     padded = np.pad(region, 1)
     vertices, faces = binary_surface(padded, join_edge_neighbours=connectivity >= 2)
     return vertices - 1.0, faces, {}
 
+
+def _auto(value: float, fallback: float) -> float:
+    """Return ``value``, or ``fallback`` when it is 0 (the "derive it from the spacing" marker)."""
+    return float(value) if value > 0 else float(fallback)
+
+
+def _level_set_mesh(
+    region: np.ndarray,
+    spacing: np.ndarray,
+    *,
+    fine_spacing_mm: float,
+    spread_mm: float,
+    interpolation_order: int,
+    node_clearance: float,
+    relax_iterations: float,
+    shape_field: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+) -> MeshResult:
+    """Return the zero-set mesh of a field built from the region's signed distance on a finer grid.
+
+    ``shape_field(fine_field, padded_region, factors, fine_spacing)`` turns the
+    interpolated signed distance into the field to mesh (smoothing etc.).
+    """
+    target = _auto(fine_spacing_mm, spacing.min())
+    factors = fine_factors(spacing, target)
+    fine_spacing = spacing / factors
+    # Enough background that the smoothed zero set cannot reach the border.
+    pad = 2 + np.ceil(3.0 * spread_mm / spacing).astype(np.int64)
+    padded = np.pad(region, [(int(p), int(p)) for p in pad])
+    distance = signed_distance(padded, spacing)
+    fine = upsample(distance, factors, order=int(interpolation_order))
+    field = shape_field(fine, padded, factors, fine_spacing)
+    if not np.any(field > 0):
+        # Smoothing erased the whole lesion (far smaller than the smoothing
+        # length): mesh the unsmoothed distance rather than nothing.
+        field = fine
+    # Keep the border outside whatever the smoothing did.
+    field[[0, -1], :, :] = np.minimum(field[[0, -1], :, :], -fine_spacing.min())
+    field[:, [0, -1], :] = np.minimum(field[:, [0, -1], :], -fine_spacing.min())
+    field[:, :, [0, -1]] = np.minimum(field[:, :, [0, -1]], -fine_spacing.min())
+    field = clear_level(field, level=0.0, clearance=node_clearance * fine_spacing.min())
+    vertices, faces = level_set_surface(field, level=0.0)
+    if relax_iterations > 0:
+        vertices = relax_onto_level_set(
+            vertices,
+            faces,
+            FieldSampler(field),
+            iterations=int(relax_iterations),
+            metric=fine_spacing,
+        )
+    info: dict[str, object] = {
+        "fine_spacing_mm": fine_spacing.tolist(),
+        "refinement": factors.tolist(),
+    }
+    return vertices / factors - pad, faces, info
+
+
+def _sdf(
+    region: np.ndarray,
+    spacing: np.ndarray,
+    *,
+    fine_spacing_mm: float,
+    interpolation_order: float,
+    node_clearance: float,
+    relax_iterations: float,
+    **_: float,
+) -> MeshResult:
+    """Signed distance interpolated between slices (shape-based interpolation), no smoothing."""
+    return _level_set_mesh(
+        region,
+        spacing,
+        fine_spacing_mm=fine_spacing_mm,
+        spread_mm=0.0,
+        interpolation_order=int(interpolation_order),
+        node_clearance=node_clearance,
+        relax_iterations=relax_iterations,
+        shape_field=lambda fine, padded, factors, fine_spacing: fine,
+    )
+
+
+def _sdf_gauss(
+    region: np.ndarray,
+    spacing: np.ndarray,
+    *,
+    sigma_mm: float,
+    shrinkage_correction: float,
+    fine_spacing_mm: float,
+    detail_margin: float = 0.0,
+    interpolation_order: float,
+    node_clearance: float,
+    relax_iterations: float,
+    **_: float,
+) -> MeshResult:
+    """Signed distance on the fine grid smoothed by an isotropic Gaussian of ``sigma_mm``."""
+    # Never smooth over more than half the lesion's equivalent radius.
+    equivalent_radius = (3.0 * np.count_nonzero(region) * np.prod(spacing) / (4.0 * np.pi)) ** (
+        1 / 3
+    )
+    sigma = min(_auto(sigma_mm, 0.5 * spacing.max()), 0.5 * equivalent_radius)
+
+    def smooth(fine, padded, factors, fine_spacing):
+        widths = sigma / fine_spacing
+        smoothed = ndimage.gaussian_filter(fine, widths, mode="nearest")
+        if shrinkage_correction > 0:
+            # Smoothing a distance field moves its zero set inward by σ²H
+            # (φ_σ ≈ φ + σ²/2·Δφ and Δφ = -2H). Subtract that first-order term.
+            laplacian = sum(
+                ndimage.gaussian_filter(
+                    fine, widths, order=[2 if a == axis else 0 for a in range(3)], mode="nearest"
+                )
+                / fine_spacing[axis] ** 2
+                for axis in range(3)
+            )
+            smoothed = smoothed - shrinkage_correction * 0.5 * sigma**2 * laplacian
+        if detail_margin > 0:
+            smoothed = _keep_detail(smoothed, fine, spacing, fine_spacing, detail_margin)
+        return smoothed
+
+    mesh = _level_set_mesh(
+        region,
+        spacing,
+        fine_spacing_mm=fine_spacing_mm,
+        spread_mm=sigma,
+        interpolation_order=int(interpolation_order),
+        node_clearance=node_clearance,
+        relax_iterations=relax_iterations,
+        shape_field=smooth,
+    )
+    return mesh[0], mesh[1], {**mesh[2], "sigma_mm": sigma}
+
+
+def _keep_detail(
+    smoothed: np.ndarray,
+    unsmoothed: np.ndarray,
+    spacing: np.ndarray,
+    fine_spacing: np.ndarray,
+    margin: float,
+) -> np.ndarray:
+    """Return the union of the smoothed object and the unsmoothed one eroded by a voxel margin.
+
+    Smoothing erases anything thinner than σ — spicules included. The
+    unsmoothed signed distance, eroded by ``margin`` times the voxel's half
+    extent along the local normal (``0.5·Σ|n_a|·s_a``, the most a staircase
+    corner sticks out of the surface it samples), lies inside the smooth body wherever
+    the body is smooth, but still covers a spicule that is wider than the
+    margin: the union (pointwise max) keeps the spicule and the smooth body.
+    """
+    # The unsmoothed field's own normal: across a spicule, not along the body's.
+    gradient = np.stack(np.gradient(unsmoothed, *fine_spacing), axis=-1)
+    gradient /= np.maximum(np.linalg.norm(gradient, axis=-1, keepdims=True), 1e-12)
+    # Support function of the voxel box: how far a voxel corner reaches along n.
+    half_extent = 0.5 * np.abs(gradient) @ spacing
+    detail = unsmoothed - margin * half_extent
+    # Polynomial smooth maximum (a quarter fine node wide) instead of max(): no
+    # crease where body and spicule meet, so relaxation cannot fold it.
+    width = 0.25 * float(fine_spacing.min())
+    blend = np.clip(0.5 + 0.5 * (smoothed - detail) / width, 0.0, 1.0)
+    return detail + blend * (smoothed - detail) + width * blend * (1.0 - blend)
+
+
+def _taubin(
+    region: np.ndarray,
+    spacing: np.ndarray,
+    *,
+    connectivity: int,
+    smoothing_mm: float,
+    **_: float,
+) -> MeshResult:
+    """Raw mesh smoothed by Taubin λ|μ steps, each vertex kept within half a voxel of its start."""
+    vertices, faces, _info = _raw(region, spacing, connectivity=connectivity)
+    length = _auto(smoothing_mm, spacing.max())
+    world = vertices * spacing
+    smoothed = taubin_smooth(
+        world, faces, smoothing_mm=length, lower=world - 0.5 * spacing, upper=world + 0.5 * spacing
+    )
+    return smoothed / spacing, faces, {"smoothing_mm": length}
+
+
+_LEVEL_SET_DEFAULTS = {
+    "fine_spacing_mm": 0.0,
+    "interpolation_order": 3.0,
+    "node_clearance": 0.001,
+    "relax_iterations": 10.0,
+}
 
 SURFACE_MODES: dict[str, SurfaceMode] = {
     "raw": SurfaceMode(
         name="raw",
         summary="marching cubes at 0.5 of the binary mask (the paper's setting)",
         build=_raw,
+    ),
+    "sdf": SurfaceMode(
+        name="sdf",
+        summary="signed distance (anisotropic EDT) interpolated between slices onto a fine grid",
+        build=_sdf,
+        defaults=dict(_LEVEL_SET_DEFAULTS),
+    ),
+    "sdf_gauss": SurfaceMode(
+        name="sdf_gauss",
+        summary="fine-grid signed distance smoothed by a Gaussian of sigma_mm "
+        "(0 = half the largest voxel spacing)",
+        build=_sdf_gauss,
+        defaults={"sigma_mm": 3.0, "shrinkage_correction": 1.0, **_LEVEL_SET_DEFAULTS},
+    ),
+    "sdf_gauss_detail": SurfaceMode(
+        name="sdf_gauss_detail",
+        summary="sdf_gauss united with the unsmoothed signed distance eroded by detail_margin "
+        "half-voxels: a smooth body that keeps spicules",
+        build=_sdf_gauss,
+        defaults={
+            "sigma_mm": 3.0,
+            "shrinkage_correction": 1.0,
+            "detail_margin": 1.25,
+            **_LEVEL_SET_DEFAULTS,
+        },
+    ),
+    "taubin": SurfaceMode(
+        name="taubin",
+        summary="raw mesh smoothed by Taubin lambda|mu steps over smoothing_mm "
+        "(0 = largest spacing), vertices kept within half a voxel",
+        build=_taubin,
+        defaults={"smoothing_mm": 0.0},
     ),
 }
 

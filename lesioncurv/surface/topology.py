@@ -13,6 +13,7 @@ __all__ = [
     "check_closed_manifold",
     "edge_face_counts",
     "face_areas",
+    "fans_per_vertex",
     "manifold_report",
     "signed_volume",
     "surface_area",
@@ -57,7 +58,7 @@ def edge_face_counts(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
     return edges, counts, directed_counts.astype(np.int64)
 
 
-def _fans_per_vertex(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+def fans_per_vertex(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     """Return, per vertex, the number of edge-connected fans of faces around it.
 
     A manifold vertex has exactly one fan; a vertex where two sheets touch
@@ -112,7 +113,7 @@ def manifold_report(vertices: np.ndarray, faces: np.ndarray) -> ManifoldReport:
         (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 2] == faces[:, 0])
     )
     _, counts, directed = edge_face_counts(faces)
-    fans = _fans_per_vertex(faces, len(vertices))
+    fans = fans_per_vertex(faces, len(vertices))
     return ManifoldReport(
         boundary_edges=int(np.count_nonzero(counts == 1)),
         overshared_edges=int(np.count_nonzero(counts > 2)),

@@ -1,0 +1,154 @@
+"""Mesh conditioning: keep tiny triangles from blowing up per-area curvature densities.
+
+Two cures, both topology-safe:
+
+- :func:`clear_level` acts before marching cubes: grid values too close to the
+  iso-level are pushed away from it, so no vertex lands within a small
+  fraction of an edge of a grid node — the source of marching cubes' slivers
+  (three vertices huddled round one node). It moves the surface by at most
+  the clearance and cannot break manifoldness (it is still marching cubes of a
+  generic field).
+- :func:`collapse_short_edges` acts on a finished mesh: edges shorter than a
+  length are collapsed in clusters (union-find over the short-edge graph),
+  degenerate faces dropped; any cluster whose collapse would break the closed
+  2-manifold, flip a face or change the Euler characteristic is left alone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sparse
+from scipy import ndimage
+from scipy.sparse.csgraph import connected_components
+
+from lesioncurv.surface.topology import edge_face_counts, face_areas, fans_per_vertex
+
+__all__ = ["area_spread", "clear_level", "collapse_short_edges"]
+
+
+def clear_level(field: np.ndarray, *, level: float, clearance: float) -> np.ndarray:
+    """Return ``field`` with values near ``level`` moved to ``level ± clearance``.
+
+    Values at or above the level go up, values below go down, so the sign
+    pattern — hence the topology of the iso-surface — is unchanged.
+    """
+    result = np.array(field, dtype=np.float64, copy=True)
+    near = np.abs(result - level) < clearance
+    result[near] = np.where(result[near] >= level, level + clearance, level - clearance)
+    return result
+
+
+def area_spread(vertices: np.ndarray, faces: np.ndarray) -> dict[str, float]:
+    """Return statistics of the triangle areas relative to their median (min, percentiles)."""
+    areas = face_areas(vertices, faces)
+    median = float(np.median(areas))
+    relative = areas / median
+    return {
+        "faces": float(len(faces)),
+        "median_area": median,
+        "min_relative": float(relative.min()),
+        "p01_relative": float(np.percentile(relative, 1)),
+        "fraction_below_1e-2": float(np.mean(relative < 1e-2)),
+        "fraction_below_1e-4": float(np.mean(relative < 1e-4)),
+    }
+
+
+def _euler_characteristic(n_vertices: int, faces: np.ndarray) -> int:
+    edges, _, _ = edge_face_counts(faces)
+    return n_vertices - len(edges) + len(faces)
+
+
+def _defect_vertices(
+    vertices: np.ndarray, faces: np.ndarray, old_normals: np.ndarray
+) -> np.ndarray:
+    """Return a mask of vertices at a defect of a collapsed mesh (or left without faces)."""
+    n = len(vertices)
+    edges, counts, directed = edge_face_counts(faces)
+    defect = np.zeros(n, dtype=bool)
+    defect[edges[(counts != 2) | (directed != 1)].reshape(-1)] = True
+    a = vertices[faces[:, 0]]
+    normals = np.cross(vertices[faces[:, 1]] - a, vertices[faces[:, 2]] - a)
+    defect[faces[np.einsum("ij,ij->i", normals, old_normals) <= 0].reshape(-1)] = True
+    # Pinched vertices (two fans), and vertices whose every face vanished (a
+    # whole tiny sheet collapsed to a point).
+    defect |= fans_per_vertex(faces, n) != 1
+    return defect
+
+
+def collapse_short_edges(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    *,
+    min_length: float,
+    rounds: int = 3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(vertices, faces)`` with edges shorter than ``min_length`` (mm) collapsed.
+
+    Every cluster of vertices joined by short edges becomes one vertex at the
+    cluster's mean. Clusters wider than ``min_length``, and clusters whose
+    collapse would leave a non-manifold edge or vertex, a flipped face, a
+    vanished sheet or a different Euler characteristic, are kept as they were.
+    The input must be a closed oriented 2-manifold; so is the output.
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    euler = _euler_characteristic(len(vertices), faces)
+    for _ in range(int(rounds)):
+        edges, _, _ = edge_face_counts(faces)
+        lengths = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
+        short = edges[lengths < min_length]
+        if len(short) == 0:
+            break
+        n = len(vertices)
+        blocked = np.zeros(n, dtype=bool)
+        a = vertices[faces[:, 0]]
+        old_normals = np.cross(vertices[faces[:, 1]] - a, vertices[faces[:, 2]] - a)
+        accepted = None
+        for _attempt in range(20):
+            keep = short[~(blocked[short[:, 0]] | blocked[short[:, 1]])]
+            graph = sparse.coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(n, n))
+            n_clusters, cluster = connected_components(graph, directed=False)
+            sizes = np.bincount(cluster, minlength=n_clusters)
+            centre = (
+                np.stack(
+                    [
+                        np.bincount(cluster, weights=vertices[:, d], minlength=n_clusters)
+                        for d in range(3)
+                    ],
+                    axis=1,
+                )
+                / sizes[:, None]
+            )
+            spread = np.linalg.norm(vertices - centre[cluster], axis=1)
+            radius = np.asarray(
+                ndimage.maximum(spread, labels=cluster, index=np.arange(n_clusters))
+            )
+            wide = radius[cluster] > min_length
+            if np.any(wide & ~blocked):
+                blocked |= wide
+                continue
+            new_faces = cluster[faces]
+            alive = (
+                (new_faces[:, 0] != new_faces[:, 1])
+                & (new_faces[:, 1] != new_faces[:, 2])
+                & (new_faces[:, 2] != new_faces[:, 0])
+            )
+            new_faces = new_faces[alive]
+            problem = _defect_vertices(centre, new_faces, old_normals[alive])
+            if not np.any(problem):
+                if _euler_characteristic(n_clusters, new_faces) == euler:
+                    accepted = (centre, new_faces)
+                break
+            # Block the clusters at the defects and their face neighbours.
+            problem_faces = np.any(problem[new_faces], axis=1)
+            near = np.zeros(n_clusters, dtype=bool)
+            near[new_faces[problem_faces].reshape(-1)] = True
+            near |= problem
+            newly = near[cluster] & (sizes[cluster] > 1) & ~blocked
+            if not np.any(newly):
+                break
+            blocked |= newly
+        if accepted is None:
+            break
+        vertices, faces = accepted
+    return vertices, faces

@@ -1,0 +1,97 @@
+"""Tangential relaxation of a level-set mesh, with re-projection onto the level set.
+
+Marching cubes places vertices exactly on the iso-surface but triangulates
+irregularly: slivers and tiny triangles round grid nodes. Per-vertex curvature
+on such meshes is noisy even for a perfect field (measured on the exact
+signed distance of a 10 mm sphere at 1 mm: triangular H relative RMSE 29%).
+Moving every vertex towards the mean of its neighbours *within the tangent
+plane* and then back onto the zero set (Newton steps along the field
+gradient) evens out the triangles without moving the surface: the same
+sphere then gives 4–5%, and the smallest triangle grows from 3e-4 to 0.3 of
+the median area. Connectivity is untouched, so the closed 2-manifold is kept.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from lesioncurv.surface.smoothing import umbrella_operator
+
+__all__ = ["FieldSampler", "relax_onto_level_set"]
+
+
+class FieldSampler:
+    """Samples a scalar field and its gradient at fractional grid indices (cubic / linear)."""
+
+    def __init__(self, field: np.ndarray) -> None:
+        self.field = np.asarray(field, dtype=np.float64)
+        self.coefficients = ndimage.spline_filter(self.field, order=3, mode="nearest")
+        self.gradient = [np.asarray(g) for g in np.gradient(self.field)]
+
+    def value(self, points: np.ndarray) -> np.ndarray:
+        """Return the field at ``points`` (k, 3) in index units (cubic spline)."""
+        return ndimage.map_coordinates(
+            self.coefficients, points.T, order=3, mode="nearest", prefilter=False
+        )
+
+    def grad(self, points: np.ndarray) -> np.ndarray:
+        """Return the field gradient (per index unit) at ``points`` (k, 3), trilinear."""
+        return np.stack(
+            [ndimage.map_coordinates(g, points.T, order=1, mode="nearest") for g in self.gradient],
+            axis=1,
+        )
+
+    def project(self, points: np.ndarray, *, level: float = 0.0, steps: int = 2) -> np.ndarray:
+        """Return ``points`` moved along the gradient onto ``field == level`` (Newton steps)."""
+        for _ in range(steps):
+            gradient = self.grad(points)
+            squared = np.maximum(np.einsum("ij,ij->i", gradient, gradient), 1e-12)
+            offset = (self.value(points) - level) / squared
+            points = points - offset[:, None] * gradient
+        return points
+
+
+def relax_onto_level_set(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    sampler: FieldSampler,
+    *,
+    iterations: int,
+    metric: np.ndarray,
+    step: float = 0.5,
+    max_shift: float = 0.5,
+) -> np.ndarray:
+    """Return vertex positions (index units of the field) after tangential relaxation.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Vertices in the field's index units, on its zero set.
+    faces : (m, 3) int
+        Connectivity (unchanged).
+    sampler : FieldSampler
+        The field whose zero set the vertices stay on.
+    iterations : int
+        Relaxation sweeps.
+    metric : (3,) float
+        Grid spacing in mm, so "tangent" and "neighbour mean" are physical on
+        anisotropic grids.
+    step : float
+        Fraction of the tangential move towards the neighbour mean per sweep.
+    max_shift : float
+        Largest move per sweep in grid nodes (keeps the projection local).
+    """
+    umbrella = umbrella_operator(faces, len(vertices))
+    world = vertices * metric
+    for _ in range(int(iterations)):
+        gradient = sampler.grad(world / metric) / metric  # per mm
+        normal = gradient / np.maximum(np.linalg.norm(gradient, axis=1, keepdims=True), 1e-12)
+        move = umbrella @ world - world
+        move -= np.einsum("ij,ij->i", move, normal)[:, None] * normal
+        move *= step
+        limit = max_shift * metric.min()
+        length = np.linalg.norm(move, axis=1, keepdims=True)
+        move *= np.minimum(1.0, limit / np.maximum(length, 1e-12))
+        world = sampler.project((world + move) / metric) * metric
+    return world / metric
