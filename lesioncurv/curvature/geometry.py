@@ -6,7 +6,7 @@ by :func:`lesioncurv.curvature.curvatures` and
 blocks"; paper Eqs. 2, 6–10).
 
 Corner convention. Face ``t`` has corners ``k = 0, 1, 2`` at vertices
-``x_0, x_1, x_2`` (``a, b, c`` in the paper). ``edges[t, k]`` is the edge
+``x_0, x_1, x_2`` (``a, b, c`` in the paper). Edge ``E_k`` is the edge
 *opposite* corner ``k``, oriented along the face: ``E_k = x_{k+2} − x_{k+1}``
 (so ``E_0 = c − b``, ``E_1 = a − c``, ``E_2 = b − a``). The two edges leaving
 corner ``k`` are ``E_{k+2}`` (to the next corner) and ``−E_{k+1}`` (to the
@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lesioncurv.curvature import _kernels as _k
 from lesioncurv.errors import MeshError
 
 __all__ = [
@@ -26,7 +27,6 @@ __all__ = [
     "NORMAL_RULES",
     "MeshGeometry",
     "mesh_geometry",
-    "projected_tip_angles",
     "scatter_to_vertices",
     "validate_mesh",
 ]
@@ -38,10 +38,6 @@ NORMAL_RULES = ("tip", "angle", "area", "max")
 #: its longest edge, i.e. its smallest angle is below ~1e-12 rad, or all its
 #: corners coincide. See docs/methods.md, "Degenerate meshes".
 DEGENERATE_TOLERANCE = 1e-12
-
-# corner k -> next corner k+1 and previous corner k+2 (mod 3)
-_NEXT = np.array([1, 2, 0])
-_PREV = np.array([2, 0, 1])
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,8 +55,6 @@ class MeshGeometry:
     """(n, 3) float64 vertex coordinates."""
     faces: np.ndarray
     """(m, 3) intp vertex indices, counter-clockwise seen from outside."""
-    edges: np.ndarray
-    """(m, 3, 3) edge opposite each corner, ``E_k = x_{k+2} − x_{k+1}``."""
     face_cross: np.ndarray
     """(m, 3) ``N_t = (b − a) × (c − a)`` (length ``2·A_t``), paper Eq. 2."""
     double_face_areas: np.ndarray
@@ -81,16 +75,14 @@ class MeshGeometry:
     """(m, 3) ``cot φ_tp``; zero on degenerate faces."""
     vertex_normals: np.ndarray
     """(n, 3) unit vertex normals ``n_p`` by the chosen rule."""
-    corner_normal_dot_edges: np.ndarray
-    """(m, 3, 3) ``n_p · E_j`` for the vertex p at corner k (axis 1) and edge j (axis 2)."""
-    corner_normal_dot_cross: np.ndarray
-    """(m, 3) ``n_p · N_t`` for the vertex p at each corner."""
     projected_tip_angles: np.ndarray
     """(m, 3) ``φ'_tp`` measured in the plane perpendicular to the final ``n_p`` (Eqs. 7–8)."""
     tip_angle_sums: np.ndarray
     """(n,) ``φ_p = Σ φ_tp`` over all incident faces (Eq. 11)."""
     projected_tip_angle_sums: np.ndarray
     """(n,) ``φ'_p = Σ φ'_tp`` over all incident faces (Eq. 9); 2π at an interior vertex."""
+    valid_projected_tip_angle_sums: np.ndarray
+    """(n,) ``Σ φ'_tp`` over the non-degenerate incident faces (the transfer denominator)."""
     vertex_areas: np.ndarray
     """(n,) ``A_p/3 = Σ A_t / 3``; sums to the mesh area."""
     mixed_areas: np.ndarray
@@ -100,7 +92,7 @@ class MeshGeometry:
     normal_rule: str
     """The vertex normal rule used."""
     normal_iterations: int
-    """Refinements of the tip-angle normal (``tip`` rule only)."""
+    """Refinements of the tip-angle normal applied (0 unless the rule is ``tip``)."""
 
     @property
     def n_vertices(self) -> int:
@@ -164,21 +156,12 @@ def validate_mesh(vertices: object, faces: object) -> tuple[np.ndarray, np.ndarr
 
 
 def scatter_to_vertices(faces: np.ndarray, values: np.ndarray, n_vertices: int) -> np.ndarray:
-    """Return the per-vertex sums of per-corner ``values``.
+    """Return the per-vertex sums of per-corner ``values`` (m, 3) as an (n,) array.
 
-    ``values`` is ``(m, 3)`` (one number per corner) or ``(m, 3, d)``; the
-    result is ``(n,)`` or ``(n, d)``. Uses :func:`numpy.bincount` (no
-    ``np.add.at``).
+    Uses :func:`numpy.bincount` (no ``np.add.at``). The curvature kernels
+    scatter inside their compiled loops; this is for callers and tests.
     """
-    idx = faces.reshape(-1)
-    if values.ndim == 2:
-        return np.bincount(idx, weights=values.reshape(-1), minlength=n_vertices)
-    d = values.shape[2]
-    out = np.empty((n_vertices, d))
-    flat = values.reshape(-1, d)
-    for j in range(d):  # loop over vector components, not over faces
-        out[:, j] = np.bincount(idx, weights=flat[:, j], minlength=n_vertices)
-    return out
+    return np.bincount(faces.reshape(-1), weights=values.reshape(-1), minlength=n_vertices)
 
 
 def _normalise_rows(vectors: np.ndarray, fallback: np.ndarray) -> np.ndarray:
@@ -191,46 +174,6 @@ def _normalise_rows(vectors: np.ndarray, fallback: np.ndarray) -> np.ndarray:
         length[zero] = np.sqrt(np.einsum("ij,ij->i", vectors[zero], vectors[zero]))
         length[length == 0.0] = 1.0  # vertices without any face: stay zero here
     return vectors / length[:, None]
-
-
-def _any_face_normal(faces: np.ndarray, face_normals: np.ndarray, n_vertices: int) -> np.ndarray:
-    """Return, per vertex, the unit normal of one incident non-degenerate face (or zero)."""
-    out = np.zeros((n_vertices, 3))
-    good = np.einsum("ij,ij->i", face_normals, face_normals) > 0.0
-    # Assign in reverse face order so that the lowest-numbered face wins.
-    order = np.flatnonzero(good)[::-1]
-    for k in range(3):
-        out[faces[order, k]] = face_normals[order]
-    return out
-
-
-def projected_tip_angles(
-    corner_normal_dot_edges: np.ndarray,
-    corner_normal_dot_cross: np.ndarray,
-    corner_dots: np.ndarray,
-) -> np.ndarray:
-    """Return the projected tip angles ``φ'_tp`` (m, 3) in [0, π] (paper Eqs. 7–8).
-
-    With ``e1 = E_{k+2}``, ``e2 = −E_{k+1}`` the edges leaving corner ``k`` and
-    ``n`` the vertex normal, the projected edges ``P(n)e`` satisfy
-    ``|P e1 × P e2| = |n · N_t|`` and ``P e1 · P e2 = e1·e2 − (n·e1)(n·e2)``, so
-    ``φ' = atan2(|n·N_t|, e1·e2 + (n·E_{k+2})(n·E_{k+1}))`` — the unsigned
-    angle (the paper's ``acos``), robust for small angles.
-    """
-    ne = corner_normal_dot_edges
-    k = np.arange(3)
-    along_next = ne[:, k, _PREV]  # n_k · E_{k+2}
-    along_prev = ne[:, k, _NEXT]  # n_k · E_{k+1}
-    return np.arctan2(np.abs(corner_normal_dot_cross), corner_dots + along_next * along_prev)
-
-
-def _corner_projections(
-    normals: np.ndarray, faces: np.ndarray, edges: np.ndarray, face_cross: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    corner_normals = normals[faces]  # (m, 3, 3): corner k, xyz
-    ne = np.einsum("mki,mji->mkj", corner_normals, edges)
-    nn = np.einsum("mki,mi->mk", corner_normals, face_cross)
-    return ne, nn
 
 
 def mesh_geometry(
@@ -278,71 +221,39 @@ def mesh_geometry(
     if normal_iterations < 0:
         raise ValueError(f"normal_iterations must be >= 0, got {normal_iterations}")
     v, f = validate_mesh(vertices, faces)
-    n = v.shape[0]
-
-    corners = v[f]  # (m, 3, 3)
-    edges = corners[:, _PREV] - corners[:, _NEXT]  # E_k = x_{k+2} - x_{k+1}
-    del corners
-    face_cross = np.cross(edges[:, 1], edges[:, 2])
-    double_area = np.sqrt(np.einsum("ij,ij->i", face_cross, face_cross))
-    sq = np.einsum("mki,mki->mk", edges, edges)
-    # dot of the two edges leaving corner k: E_{k+2} . (-E_{k+1})
-    corner_dots = -np.einsum("mki,mki->mk", edges[:, _PREV], edges[:, _NEXT])
-    degenerate = double_area <= DEGENERATE_TOLERANCE * sq.max(axis=1)
-    good = ~degenerate
-    tip = np.arctan2(double_area[:, None], corner_dots)
-    safe_double_area = np.where(good, double_area, 1.0)
-    inv = np.where(good, 1.0 / safe_double_area, 0.0)
-    cot = corner_dots * inv[:, None]
-    face_normals = face_cross * inv[:, None]
-    face_areas = 0.5 * double_area
-
-    fallback = _any_face_normal(f, face_normals, n)
-
-    def weighted_normal(weights: np.ndarray, per_face: np.ndarray) -> np.ndarray:
-        return _normalise_rows(
-            scatter_to_vertices(f, weights[:, :, None] * per_face[:, None, :], n), fallback
+    rule = {"tip": _k.RULE_ANGLE, "angle": _k.RULE_ANGLE, "area": _k.RULE_AREA, "max": _k.RULE_MAX}
+    (
+        face_cross,
+        double_area,
+        sq,
+        corner_dots,
+        tip,
+        cot,
+        face_normals,
+        degenerate,
+        vertex_areas,
+        tip_sums,
+        mixed,
+        normal_sum,
+        fallback,
+        has_face,
+    ) = _k.face_basics(v, f, DEGENERATE_TOLERANCE, rule[normals])
+    vn = _normalise_rows(normal_sum, fallback)
+    iterations = int(normal_iterations) if normals == "tip" else 0
+    for _ in range(iterations):
+        _, _, _, normal_sum = _k.projected_angles(
+            v, f, face_cross, corner_dots, tip, face_normals, degenerate, vn, True
         )
-
-    if normals == "area":
-        vn = weighted_normal(np.repeat(good[:, None], 3, axis=1).astype(float), face_cross)
-    elif normals == "max":
-        # corner k: |e1|^2 |e2|^2 = |E_{k+1}|^2 |E_{k+2}|^2
-        prod = sq[:, _NEXT] * sq[:, _PREV]
-        w = np.where(good[:, None], 1.0 / np.where(good[:, None], prod, 1.0), 0.0)
-        vn = weighted_normal(w, face_cross)
-    else:
-        vn = weighted_normal(tip, face_normals)
-        if normals == "tip":
-            for _ in range(int(normal_iterations)):
-                ne, nn = _corner_projections(vn, f, edges, face_cross)
-                phi_p = projected_tip_angles(ne, nn, corner_dots)
-                vn = weighted_normal(phi_p, face_normals)
-
-    ne, nn = _corner_projections(vn, f, edges, face_cross)
-    phi_p = projected_tip_angles(ne, nn, corner_dots)
-
-    # Mixed Voronoi area (Meyer et al. 2003), per corner.
-    obtuse = corner_dots < 0.0
-    any_obtuse = obtuse.any(axis=1)
-    voronoi = (sq[:, _PREV] * cot[:, _PREV] + sq[:, _NEXT] * cot[:, _NEXT]) / 8.0
-    mixed = np.where(
-        any_obtuse[:, None],
-        np.where(obtuse, 0.5, 0.25) * face_areas[:, None],
-        voronoi,
+        vn = _normalise_rows(normal_sum, fallback)
+    phi_p, phi_sums, valid_sums, _ = _k.projected_angles(
+        v, f, face_cross, corner_dots, tip, face_normals, degenerate, vn, False
     )
-    mixed[degenerate] = 0.0
-
-    good3 = np.repeat(good[:, None], 3, axis=1)
-    has_face = scatter_to_vertices(f, good3.astype(float), n) > 0
-
     return MeshGeometry(
         vertices=v,
         faces=f,
-        edges=edges,
         face_cross=face_cross,
         double_face_areas=double_area,
-        face_areas=face_areas,
+        face_areas=0.5 * double_area,
         face_normals=face_normals,
         degenerate=degenerate,
         edge_lengths_squared=sq,
@@ -350,16 +261,13 @@ def mesh_geometry(
         tip_angles=tip,
         cotangents=cot,
         vertex_normals=vn,
-        corner_normal_dot_edges=ne,
-        corner_normal_dot_cross=nn,
         projected_tip_angles=phi_p,
-        tip_angle_sums=scatter_to_vertices(f, tip, n),
-        projected_tip_angle_sums=scatter_to_vertices(f, phi_p, n),
-        vertex_areas=np.bincount(
-            f.reshape(-1), weights=np.repeat(face_areas / 3.0, 3), minlength=n
-        ),
-        mixed_areas=scatter_to_vertices(f, mixed, n),
+        tip_angle_sums=tip_sums,
+        projected_tip_angle_sums=phi_sums,
+        valid_projected_tip_angle_sums=valid_sums,
+        vertex_areas=vertex_areas,
+        mixed_areas=mixed,
         has_face=has_face,
         normal_rule=normals,
-        normal_iterations=int(normal_iterations),
+        normal_iterations=iterations,
     )

@@ -1,0 +1,233 @@
+"""Speed and memory of the curvature engine against VTK, libigl and trimesh (issue 2).
+
+Prints, never asserts. Run from the repository root::
+
+    python benchmarks/bench_curvature.py                # 10k, 100k, 1M faces
+    python benchmarks/bench_curvature.py --sizes 10000 --runs 7
+    python benchmarks/bench_curvature.py --cold-start   # first call in fresh processes
+
+Every timing is the median of ``--runs`` runs (default 5) in this one process;
+ratios to VTK's ``vtkCurvatures`` (mean + Gaussian) are what count on a shared
+machine. Peak extra memory is measured in a fresh child process per size as
+the rise of the peak resident set size (``VmHWM``, reset through
+``/proc/self/clear_refs``) during one ``curvatures(...)`` call; numba's
+allocations are invisible to ``tracemalloc``, so RSS is used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from lesioncurv.curvature import METHODS, curvatures, mesh_geometry  # noqa: E402
+from phantoms.meshes import torus  # noqa: E402
+
+
+def torus_with_faces(n_faces: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return a jittered torus grid with about ``n_faces`` faces (2·a·b, a = 2b)."""
+    b = max(3, round(np.sqrt(n_faces / 4.0)))
+    return torus(2 * b, b, jitter=0.2, seed=0)
+
+
+def median_time(fn: Callable[[], object], runs: int) -> float:
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def vtk_polydata(v: np.ndarray, f: np.ndarray):  # type: ignore[no-untyped-def]
+    import vtk
+    from vtk.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
+
+    points = vtk.vtkPoints()
+    points.SetData(numpy_to_vtk(v, deep=True))
+    cells = vtk.vtkCellArray()
+    offsets = np.arange(0, 3 * len(f) + 1, 3, dtype=np.int64)
+    cells.SetData(
+        numpy_to_vtkIdTypeArray(offsets, deep=True),
+        numpy_to_vtkIdTypeArray(f.astype(np.int64).ravel(), deep=True),
+    )
+    poly = vtk.vtkPolyData()
+    poly.SetPoints(points)
+    poly.SetPolys(cells)
+    return poly
+
+
+def vtk_mean_gaussian(poly) -> None:  # type: ignore[no-untyped-def]
+    import vtk
+
+    for kind in (vtk.VTK_CURVATURE_MEAN, vtk.VTK_CURVATURE_GAUSS):
+        filt = vtk.vtkCurvatures()
+        filt.SetInputData(poly)
+        filt.SetCurvatureType(kind)
+        filt.Update()
+
+
+def igl_cotan_mean(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    import igl
+
+    L = igl.cotmatrix(v, f)
+    M = igl.massmatrix(v, f, igl.MASSMATRIX_TYPE_VORONOI)
+    hn = -(L @ v) / M.diagonal()[:, None]
+    return 0.5 * np.linalg.norm(hn, axis=1)
+
+
+def peak_memory_child(n_faces: int) -> None:
+    """Child mode: print the peak RSS rise (bytes) of one curvatures() call."""
+    v, f = torus_with_faces(n_faces)
+    small_v, small_f = torus_with_faces(200)
+    curvatures(small_v, small_f)  # JIT / cache load outside the measurement
+
+    def status(key: str) -> int:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(key):
+                return int(line.split()[1]) * 1024
+        return -1
+
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+        reset = True
+    except OSError:
+        reset = False
+    base = status("VmRSS:")
+    result = curvatures(v, f)
+    peak = status("VmHWM:")
+    kept = sum(a.nbytes for a in result.values())
+    print(f"{peak - base} {kept} {int(reset)} {len(f)}")
+
+
+def cold_start(n_faces: int, repeats: int) -> None:
+    code = (
+        "import time; t0 = time.perf_counter();"
+        "import numpy as np; import lesioncurv.curvature as c; t1 = time.perf_counter();"
+        "from phantoms.meshes import torus; v, f = torus({a}, {b});"
+        "t2 = time.perf_counter(); c.curvatures(v, f); t3 = time.perf_counter();"
+        "c.curvatures(v, f); t4 = time.perf_counter();"
+        "print(f'{{t1 - t0:.3f}} {{t3 - t2:.3f}} {{t4 - t3:.3f}}')"
+    )
+    b = max(3, round(np.sqrt(n_faces / 4.0)))
+    code = code.format(a=2 * b, b=b)
+    print(f"\ncold start, {2 * 2 * b * b} faces, fresh process each (numba cache=True):")
+    print("  import lesioncurv.curvature [s] | first curvatures() [s] | second call [s]")
+    for _ in range(repeats):
+        out = subprocess.run(
+            [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout.split()
+        print(f"  {out[0]:>8} | {out[1]:>8} | {out[2]:>8}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="*", default=[10_000, 100_000, 1_000_000])
+    parser.add_argument("--runs", type=int, default=5)
+    parser.add_argument("--trimesh-max", type=int, default=100_000, help="skip trimesh above this")
+    parser.add_argument("--cold-start", action="store_true", help="only the cold-start measurement")
+    parser.add_argument("--no-memory", action="store_true")
+    parser.add_argument("--memory-child", type=int, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.memory_child:
+        peak_memory_child(args.memory_child)
+        return
+    if args.cold_start:
+        cold_start(10_000, 3)
+        cold_start(100, 3)
+        return
+
+    try:
+        from threadpoolctl import threadpool_info
+
+        blas = [(i.get("internal_api"), i.get("architecture")) for i in threadpool_info()]
+    except ImportError:  # pragma: no cover
+        blas = []
+    print(f"python {sys.version.split()[0]}, numpy {np.__version__}, cores {os.cpu_count()}")
+    print(
+        "OPENBLAS_CORETYPE=%s OPENBLAS_L2_SIZE=%s blas=%s"
+        % (os.environ.get("OPENBLAS_CORETYPE"), os.environ.get("OPENBLAS_L2_SIZE"), blas)
+    )
+    v0, f0 = torus_with_faces(200)
+    curvatures(v0, f0)  # compile / load the numba cache before timing
+
+    for n_faces in args.sizes:
+        v, f = torus_with_faces(n_faces)
+        m = len(f)
+        print(f"\n=== torus, {m} faces, {len(v)} vertices (median of {args.runs}) ===")
+        rows: dict[str, float] = {}
+        rows["mesh_geometry (shared)"] = median_time(lambda: mesh_geometry(v, f), args.runs)
+        for method in METHODS:
+            rows[f"curvatures(methods=[{method!r}])"] = median_time(
+                lambda method=method: curvatures(v, f, methods=[method]), args.runs
+            )
+        rows["curvatures(...) all methods + directions"] = median_time(
+            lambda: curvatures(v, f), args.runs
+        )
+        ours = rows["curvatures(...) all methods + directions"]
+        reference = None
+        try:
+            poly = vtk_polydata(v, f)
+            reference = median_time(lambda: vtk_mean_gaussian(poly), args.runs)
+            rows["VTK vtkCurvatures mean + Gaussian"] = reference
+        except ImportError:
+            print("  (vtk not installed)")
+        try:
+            import igl
+
+            rows["libigl cotan L-B mean (cotmatrix+massmatrix)"] = median_time(
+                lambda: igl_cotan_mean(v, f), args.runs
+            )
+            rows["libigl principal_curvature"] = median_time(
+                lambda: igl.principal_curvature(v, f), args.runs
+            )
+        except ImportError:
+            print("  (libigl not installed)")
+        if m <= args.trimesh_max:
+            try:
+                import trimesh
+                from trimesh.curvature import discrete_mean_curvature_measure
+
+                mesh = trimesh.Trimesh(v, f, process=False)
+                radius = float(np.sqrt(mesh.area / m) * 2.0)
+                rows["trimesh discrete_mean_curvature_measure"] = median_time(
+                    lambda: discrete_mean_curvature_measure(mesh, mesh.vertices, radius),
+                    args.runs,
+                )
+            except ImportError:
+                print("  (trimesh not installed)")
+        width = max(len(k) for k in rows)
+        print(f"  {'':{width}}   time [s]   / VTK   / ours")
+        for name, seconds in rows.items():
+            vs_vtk = f"{seconds / reference:6.2f}" if reference else "     -"
+            print(f"  {name:{width}}   {seconds:8.4f}  {vs_vtk}  {seconds / ours:6.2f}")
+        if reference:
+            print(f"  --> curvatures(all) / VTK(mean+Gaussian) = {ours / reference:.2f}")
+        if not args.no_memory:
+            out = subprocess.run(
+                [sys.executable, __file__, "--memory-child", str(n_faces)],
+                cwd=ROOT,
+                capture_output=True,
+                text=True,
+                check=True,
+            ).stdout.split()
+            rise, kept, reset, mm = (int(x) for x in out)
+            note = "" if reset else " (VmHWM not resettable: upper bound)"
+            print(
+                f"  peak extra memory of curvatures(): {rise / mm:.0f} B/face"
+                f" (result arrays {kept / mm:.0f} B/face){note}"
+            )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,422 @@
+"""Compiled (numba) loops over faces and corners for the curvature engine.
+
+Each kernel is one pass over the faces that gathers the three corners,
+computes the per-face quantities and scatters per-corner contributions to the
+vertices — the work numpy would spread over dozens of (m, 3, 3) temporaries.
+The formulas are those of ``docs/methods.md``; the corner convention is the
+one of :mod:`lesioncurv.curvature.geometry` (``E_k = x_{k+2} − x_{k+1}``,
+edges leaving corner k: ``E_{k+2}`` and ``−E_{k+1}``).
+
+All kernels are serial (``cache=True``): a scatter has write conflicts, and
+the batch stage runs one lesion per process anyway.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# normal-rule codes for face_basics
+RULE_ANGLE = 0
+RULE_AREA = 1
+RULE_MAX = 2
+
+
+@njit(cache=True, error_model="numpy")
+def _corner_edges(V, F, t, E):  # type: ignore[no-untyped-def]
+    """Fill E[k] = x_{k+2} − x_{k+1} for face t."""
+    for k in range(3):
+        a = F[t, (k + 2) % 3]
+        b = F[t, (k + 1) % 3]
+        for i in range(3):
+            E[k, i] = V[a, i] - V[b, i]
+
+
+@njit(cache=True, error_model="numpy")
+def face_basics(V, F, tol, rule):  # type: ignore[no-untyped-def]
+    """Per-face areas, angles, cotangents, normals; per-vertex areas, angle sums, normal sums."""
+    m = F.shape[0]
+    n = V.shape[0]
+    N = np.empty((m, 3))
+    dbl = np.empty(m)
+    sq = np.empty((m, 3))
+    dots = np.empty((m, 3))
+    tip = np.empty((m, 3))
+    cot = np.zeros((m, 3))
+    fn = np.zeros((m, 3))
+    degen = np.empty(m, dtype=np.bool_)
+    vertex_area = np.zeros(n)
+    tip_sum = np.zeros(n)
+    mixed = np.zeros(n)
+    normal_sum = np.zeros((n, 3))
+    fallback = np.zeros((n, 3))
+    has_face = np.zeros(n, dtype=np.bool_)
+    E = np.empty((3, 3))
+    for t in range(m):
+        _corner_edges(V, F, t, E)
+        nx = E[1, 1] * E[2, 2] - E[1, 2] * E[2, 1]
+        ny = E[1, 2] * E[2, 0] - E[1, 0] * E[2, 2]
+        nz = E[1, 0] * E[2, 1] - E[1, 1] * E[2, 0]
+        N[t, 0] = nx
+        N[t, 1] = ny
+        N[t, 2] = nz
+        d2 = math.sqrt(nx * nx + ny * ny + nz * nz)
+        dbl[t] = d2
+        longest = 0.0
+        for k in range(3):
+            s = E[k, 0] * E[k, 0] + E[k, 1] * E[k, 1] + E[k, 2] * E[k, 2]
+            sq[t, k] = s
+            if s > longest:
+                longest = s
+            k1 = (k + 1) % 3
+            k2 = (k + 2) % 3
+            # + 0.0 turns -0.0 into +0.0: a zero-length edge gives angle 0, not π
+            dots[t, k] = 0.0 - (E[k1, 0] * E[k2, 0] + E[k1, 1] * E[k2, 1] + E[k1, 2] * E[k2, 2])
+        bad = d2 <= tol * longest
+        degen[t] = bad
+        area = 0.5 * d2
+        inv = 0.0 if bad else 1.0 / d2
+        for i in range(3):
+            fn[t, i] = N[t, i] * inv
+        obtuse = False
+        for k in range(3):
+            # same formula as the projected angle, so φ' = φ exactly on a flat umbrella
+            tip[t, k] = math.atan2(d2, dots[t, k])
+            cot[t, k] = dots[t, k] * inv
+            if dots[t, k] < 0.0:
+                obtuse = True
+        for k in range(3):
+            p = F[t, k]
+            vertex_area[p] += d2 / 6.0
+            tip_sum[p] += tip[t, k]
+            if bad:
+                continue
+            has_face[p] = True
+            k1 = (k + 1) % 3
+            k2 = (k + 2) % 3
+            if obtuse:
+                mixed[p] += (0.5 if dots[t, k] < 0.0 else 0.25) * area
+            else:
+                mixed[p] += (sq[t, k2] * cot[t, k2] + sq[t, k1] * cot[t, k1]) / 8.0
+            if fallback[p, 0] == 0.0 and fallback[p, 1] == 0.0 and fallback[p, 2] == 0.0:
+                for i in range(3):
+                    fallback[p, i] = fn[t, i]
+            if rule == RULE_ANGLE:
+                w = tip[t, k] * inv
+            elif rule == RULE_AREA:
+                w = 1.0
+            else:
+                w = 1.0 / (sq[t, k1] * sq[t, k2])
+            for i in range(3):
+                normal_sum[p, i] += w * N[t, i]
+    return (
+        N,
+        dbl,
+        sq,
+        dots,
+        tip,
+        cot,
+        fn,
+        degen,
+        vertex_area,
+        tip_sum,
+        mixed,
+        normal_sum,
+        fallback,
+        has_face,
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def projected_angles(V, F, N, dots, tip, fn, degen, vn, accumulate):  # type: ignore[no-untyped-def]
+    """Projected tip angles φ' against vertex normals ``vn`` (Eqs. 7–8), their sums,
+    and (if ``accumulate``) the tip-rule normal sums ``Σ φ' n_t``.
+
+    ``φ' = atan2(|n·N_t|, e1·e2 − (n·e1)(n·e2))`` with e1, e2 the edges leaving
+    the corner. A degenerate face has no plane to project from: its ``φ'`` is
+    its tip angle ``φ``, so it adds nothing to the angle deficit.
+    """
+    m = F.shape[0]
+    n = V.shape[0]
+    phi = np.empty((m, 3))
+    phi_sum = np.zeros(n)
+    valid_sum = np.zeros(n)
+    normal_sum = np.zeros((n, 3))
+    for t in range(m):
+        if degen[t]:
+            for k in range(3):
+                phi[t, k] = tip[t, k]
+                phi_sum[F[t, k]] += tip[t, k]
+            continue
+        for k in range(3):
+            p = F[t, k]
+            q1 = F[t, (k + 1) % 3]
+            q2 = F[t, (k + 2) % 3]
+            ne1 = 0.0
+            ne2 = 0.0
+            nN = 0.0
+            for i in range(3):
+                ne1 += vn[p, i] * (V[q1, i] - V[p, i])
+                ne2 += vn[p, i] * (V[q2, i] - V[p, i])
+                nN += vn[p, i] * N[t, i]
+            a = math.atan2(abs(nN), dots[t, k] - ne1 * ne2)
+            phi[t, k] = a
+            phi_sum[p] += a
+            valid_sum[p] += a
+            if accumulate:
+                for i in range(3):
+                    normal_sum[p, i] += a * fn[t, i]
+    return phi, phi_sum, valid_sum, normal_sum
+
+
+@njit(cache=True, error_model="numpy")
+def face_and_vertex_curvatures(  # type: ignore[no-untyped-def]
+    V, F, N, dbl, fn, cot, phi, tip, degen, vn, use_tip, area_weighting, e1, e2
+):
+    """One pass: per-face H_t, G_t, ω_t, v_t; per-vertex transfer sums of the
+    triangular H and G, the barycentric corner means and the cotan Laplacian·n_p;
+    v_t in each corner's vertex frame ``(e1, e2)`` and its doubled-angle sums."""
+    m = F.shape[0]
+    n = V.shape[0]
+    H = np.zeros(m)
+    G = np.zeros(m)
+    omega = np.zeros(m)
+    vdir = np.zeros((m, 3))
+    w_sum = np.zeros(n)
+    H_num = np.zeros(n)
+    G_num = np.zeros(n)
+    b_num = np.zeros(n)
+    b_den = np.zeros(n)
+    lb_num = np.zeros(n)
+    dir_c = np.zeros((m, 3))
+    dir_s = np.zeros((m, 3))
+    c2 = np.zeros(n)
+    s2 = np.zeros(n)
+    E = np.empty((3, 3))
+    C = np.empty((3, 3))  # corner normals
+    u = np.empty(3)
+    w = np.empty(3)
+    h = np.empty(3)
+    for t in range(m):
+        if degen[t]:
+            continue
+        _corner_edges(V, F, t, E)
+        for k in range(3):
+            p = F[t, k]
+            for i in range(3):
+                C[k, i] = vn[p, i]
+        d2 = dbl[t]
+        inv = 1.0 / d2
+        # face frame: u along b - a (= E_2), w = n_t x u
+        le = math.sqrt(E[2, 0] ** 2 + E[2, 1] ** 2 + E[2, 2] ** 2)
+        for i in range(3):
+            u[i] = E[2, i] / le
+        w[0] = fn[t, 1] * u[2] - fn[t, 2] * u[1]
+        w[1] = fn[t, 2] * u[0] - fn[t, 0] * u[2]
+        w[2] = fn[t, 0] * u[1] - fn[t, 1] * u[0]
+        s11 = 0.0
+        s22 = 0.0
+        a12 = 0.0
+        a21 = 0.0
+        for k in range(3):
+            nu = C[k, 0] * u[0] + C[k, 1] * u[1] + C[k, 2] * u[2]
+            nw = C[k, 0] * w[0] + C[k, 1] * w[1] + C[k, 2] * w[2]
+            eu = E[k, 0] * u[0] + E[k, 1] * u[1] + E[k, 2] * u[2]
+            ew = E[k, 0] * w[0] + E[k, 1] * w[1] + E[k, 2] * w[2]
+            s11 -= nu * ew
+            s22 += nw * eu
+            a12 += nu * eu
+            a21 -= nw * ew
+        s11 *= inv
+        s22 *= inv
+        s12 = 0.5 * (a12 + a21) * inv
+        Ht = 0.5 * (s11 + s22)
+        H[t] = Ht
+        # solid angle of the three vertex normals (van Oosterom-Strackee)
+        triple = (
+            C[0, 0] * (C[1, 1] * C[2, 2] - C[1, 2] * C[2, 1])
+            + C[0, 1] * (C[1, 2] * C[2, 0] - C[1, 0] * C[2, 2])
+            + C[0, 2] * (C[1, 0] * C[2, 1] - C[1, 1] * C[2, 0])
+        )
+        den = 1.0
+        for i in range(3):
+            den += C[0, i] * C[1, i] + C[1, i] * C[2, i] + C[2, i] * C[0, i]
+        om = 2.0 * math.atan2(triple, den)
+        omega[t] = om
+        Gt = om / (0.5 * d2)
+        G[t] = Gt
+        # eigenvector of [[s11, s12], [s12, s22]] for the eigenvalue of larger |λ|:
+        # (s12, λ − s11) or (λ − s22, s12), whichever is longer (stable); (1, 0) if isotropic
+        half = 0.5 * (s11 - s22)
+        radius = math.sqrt(half * half + s12 * s12)
+        lam = Ht + radius if Ht >= 0.0 else Ht - radius
+        ax = s12
+        ay = lam - s11
+        bx = lam - s22
+        by = s12
+        na = ax * ax + ay * ay
+        nb = bx * bx + by * by
+        if nb > na:
+            ax = bx
+            ay = by
+            na = nb
+        if na > 0.0:
+            scale = 1.0 / math.sqrt(na)
+            ct = ax * scale
+            st = ay * scale
+        else:
+            ct = 1.0
+            st = 0.0
+        for i in range(3):
+            vdir[t, i] = ct * u[i] + st * w[i]
+        # barycentric: h = sum_j n_j x E_j
+        h[0] = 0.0
+        h[1] = 0.0
+        h[2] = 0.0
+        for j in range(3):
+            h[0] += C[j, 1] * E[j, 2] - C[j, 2] * E[j, 1]
+            h[1] += C[j, 2] * E[j, 0] - C[j, 0] * E[j, 2]
+            h[2] += C[j, 0] * E[j, 1] - C[j, 1] * E[j, 0]
+        area = 0.5 * d2
+        for k in range(3):
+            p = F[t, k]
+            k1 = (k + 1) % 3
+            k2 = (k + 2) % 3
+            wt = tip[t, k] if use_tip[p] else phi[t, k]
+            if area_weighting:
+                wt *= area
+            w_sum[p] += wt
+            H_num[p] += wt * Ht
+            G_num[p] += wt * Gt
+            nN = C[k, 0] * N[t, 0] + C[k, 1] * N[t, 1] + C[k, 2] * N[t, 2]
+            if nN != 0.0:
+                nh = C[k, 0] * h[0] + C[k, 1] * h[1] + C[k, 2] * h[2]
+                b_num[p] += wt * (-nh / (2.0 * nN))
+                b_den[p] += wt
+            ne1 = C[k, 0] * E[k1, 0] + C[k, 1] * E[k1, 1] + C[k, 2] * E[k1, 2]
+            ne2 = C[k, 0] * E[k2, 0] + C[k, 1] * E[k2, 1] + C[k, 2] * E[k2, 2]
+            lb_num[p] += cot[t, k1] * ne1 - cot[t, k2] * ne2
+            c = vdir[t, 0] * e1[p, 0] + vdir[t, 1] * e1[p, 1] + vdir[t, 2] * e1[p, 2]
+            sn = vdir[t, 0] * e2[p, 0] + vdir[t, 1] * e2[p, 1] + vdir[t, 2] * e2[p, 2]
+            dir_c[t, k] = c
+            dir_s[t, k] = sn
+            c2[p] += phi[t, k] * (c * c - sn * sn)
+            s2[p] += phi[t, k] * 2.0 * c * sn
+    return (H, G, omega, vdir, w_sum, H_num, G_num, b_num, b_den, lb_num, dir_c, dir_s, c2, s2)
+
+
+@njit(cache=True, error_model="numpy")
+def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2):  # type: ignore[no-untyped-def]
+    """Sign-coherent φ'-weighted sums of the face directions in each vertex frame (Eq. 22).
+
+    ``dir_c``, ``dir_s`` (m, 3): components of v_t in the frame of each corner's
+    vertex; ``c2``, ``s2`` (n,): the φ'-weighted doubled-angle sums. Reference:
+    their half angle (sign-free). Pass 1 signs each v_t by the reference and
+    sums; pass 2 signs each v_t by that sum and sums again. Returns the 2-D
+    components ``(x, y)`` and the unit reference ``(rx, ry)``.
+    """
+    m = F.shape[0]
+    n = c2.shape[0]
+    rx = np.empty(n)
+    ry = np.empty(n)
+    for p in range(n):
+        # half angle of (c2, s2): direction of (|·| + c2, s2)
+        r = math.sqrt(c2[p] * c2[p] + s2[p] * s2[p])
+        hx = r + c2[p]
+        hy = s2[p]
+        h = math.sqrt(hx * hx + hy * hy)
+        if h > 0.0:
+            rx[p] = hx / h
+            ry[p] = hy / h
+        elif r > 0.0:  # doubled angle exactly π
+            rx[p] = 0.0
+            ry[p] = 1.0
+        else:
+            rx[p] = 1.0
+            ry[p] = 0.0
+    x = rx.copy()
+    y = ry.copy()
+    for _ in range(2):
+        nx = np.zeros(n)
+        ny = np.zeros(n)
+        for t in range(m):
+            if degen[t]:
+                continue
+            for k in range(3):
+                p = F[t, k]
+                c = dir_c[t, k]
+                s = dir_s[t, k]
+                wt = phi[t, k] if c * x[p] + s * y[p] >= 0.0 else -phi[t, k]
+                nx[p] += wt * c
+                ny[p] += wt * s
+        x = nx
+        y = ny
+    return x, y, rx, ry
+
+
+@njit(cache=True, error_model="numpy")
+def dihedral_sums(V, F, fn, degen):  # type: ignore[no-untyped-def]
+    """Per-vertex ``Σ_{edges pq} |pq| β_pq`` over manifold, consistently oriented edges.
+
+    Half-edge ``h = 3t + k`` runs ``x_{k+1} → x_{k+2}`` of face t. An edge is
+    used when each direction occurs exactly once; ``β = atan2((n1 × n2)·e, (n1·n2)|e|)``
+    with e the edge as face 1 traverses it (positive on convex edges).
+    """
+    m = F.shape[0]
+    n = V.shape[0]
+    start = np.zeros(n + 1, dtype=np.int64)
+    for t in range(m):
+        for k in range(3):
+            start[F[t, (k + 1) % 3] + 1] += 1
+    for p in range(n):
+        start[p + 1] += start[p]
+    fill = start[:-1].copy()
+    dest = np.empty(3 * m, dtype=np.int64)
+    half = np.empty(3 * m, dtype=np.int64)
+    for t in range(m):
+        for k in range(3):
+            s = F[t, (k + 1) % 3]
+            j = fill[s]
+            fill[s] += 1
+            dest[j] = F[t, (k + 2) % 3]
+            half[j] = 3 * t + k
+    acc = np.zeros(n)
+    for t in range(m):
+        if degen[t]:
+            continue
+        for k in range(3):
+            s = F[t, (k + 1) % 3]
+            d = F[t, (k + 2) % 3]
+            if s == d:
+                continue
+            mult = 0
+            for j in range(start[s], start[s + 1]):
+                if dest[j] == d:
+                    mult += 1
+            if mult != 1:
+                continue
+            twin = -1
+            count = 0
+            for j in range(start[d], start[d + 1]):
+                if dest[j] == s:
+                    twin = half[j]
+                    count += 1
+            if count != 1 or twin < 3 * t + k:
+                continue  # not a manifold edge, or already counted from its twin
+            t2 = twin // 3
+            if degen[t2]:
+                continue
+            ex = V[d, 0] - V[s, 0]
+            ey = V[d, 1] - V[s, 1]
+            ez = V[d, 2] - V[s, 2]
+            length = math.sqrt(ex * ex + ey * ey + ez * ez)
+            cx = fn[t, 1] * fn[t2, 2] - fn[t, 2] * fn[t2, 1]
+            cy = fn[t, 2] * fn[t2, 0] - fn[t, 0] * fn[t2, 2]
+            cz = fn[t, 0] * fn[t2, 1] - fn[t, 1] * fn[t2, 0]
+            cosine = fn[t, 0] * fn[t2, 0] + fn[t, 1] * fn[t2, 1] + fn[t, 2] * fn[t2, 2]
+            beta = math.atan2(cx * ex + cy * ey + cz * ez, cosine * length)
+            acc[s] += length * beta
+            acc[d] += length * beta
+    return acc
