@@ -49,7 +49,7 @@ def median_time(fn: Callable[[], object], runs: int) -> float:
     return statistics.median(times)
 
 
-def vtk_polydata(v: np.ndarray, f: np.ndarray):  # type: ignore[no-untyped-def]
+def vtk_polydata(v: np.ndarray, f: np.ndarray) -> object:
     import vtk
     from vtk.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
 
@@ -67,7 +67,7 @@ def vtk_polydata(v: np.ndarray, f: np.ndarray):  # type: ignore[no-untyped-def]
     return poly
 
 
-def vtk_mean_gaussian(poly) -> None:  # type: ignore[no-untyped-def]
+def vtk_mean_gaussian(poly: object) -> None:
     import vtk
 
     for kind in (vtk.VTK_CURVATURE_MEAN, vtk.VTK_CURVATURE_GAUSS):
@@ -154,79 +154,85 @@ def main() -> None:
     except ImportError:  # pragma: no cover
         blas = []
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}, cores {os.cpu_count()}")
-    print(
-        "OPENBLAS_CORETYPE=%s OPENBLAS_L2_SIZE=%s blas=%s"
-        % (os.environ.get("OPENBLAS_CORETYPE"), os.environ.get("OPENBLAS_L2_SIZE"), blas)
-    )
+    coretype = os.environ.get("OPENBLAS_CORETYPE")
+    l2 = os.environ.get("OPENBLAS_L2_SIZE")
+    print(f"OPENBLAS_CORETYPE={coretype} OPENBLAS_L2_SIZE={l2} blas={blas}")
     v0, f0 = torus_with_faces(200)
     curvatures(v0, f0)  # compile / load the numba cache before timing
 
     for n_faces in args.sizes:
-        v, f = torus_with_faces(n_faces)
-        m = len(f)
-        print(f"\n=== torus, {m} faces, {len(v)} vertices (median of {args.runs}) ===")
-        rows: dict[str, float] = {}
-        rows["mesh_geometry (shared)"] = median_time(lambda: mesh_geometry(v, f), args.runs)
-        for method in METHODS:
-            rows[f"curvatures(methods=[{method!r}])"] = median_time(
-                lambda method=method: curvatures(v, f, methods=[method]), args.runs
-            )
-        rows["curvatures(...) all methods + directions"] = median_time(
-            lambda: curvatures(v, f), args.runs
+        bench_size(n_faces, args)
+
+
+def bench_size(n_faces: int, args: argparse.Namespace) -> None:
+    """Time every method and the references on one torus; print a table."""
+    v, f = torus_with_faces(n_faces)
+    m = len(f)
+    print(f"\n=== torus, {m} faces, {len(v)} vertices (median of {args.runs}) ===")
+    rows: dict[str, float] = {}
+    rows["mesh_geometry (shared)"] = median_time(lambda: mesh_geometry(v, f), args.runs)
+    for method in METHODS:
+
+        def one_method(method: str = method) -> object:
+            return curvatures(v, f, methods=[method])
+
+        rows[f"curvatures(methods=[{method!r}])"] = median_time(one_method, args.runs)
+    rows["curvatures(...) all methods + directions"] = median_time(
+        lambda: curvatures(v, f), args.runs
+    )
+    ours = rows["curvatures(...) all methods + directions"]
+    reference = None
+    try:
+        poly = vtk_polydata(v, f)
+        reference = median_time(lambda: vtk_mean_gaussian(poly), args.runs)
+        rows["VTK vtkCurvatures mean + Gaussian"] = reference
+    except ImportError:
+        print("  (vtk not installed)")
+    try:
+        import igl
+
+        rows["libigl cotan L-B mean (cotmatrix+massmatrix)"] = median_time(
+            lambda: igl_cotan_mean(v, f), args.runs
         )
-        ours = rows["curvatures(...) all methods + directions"]
-        reference = None
+        rows["libigl principal_curvature"] = median_time(
+            lambda: igl.principal_curvature(v, f), args.runs
+        )
+    except ImportError:
+        print("  (libigl not installed)")
+    if m <= args.trimesh_max:
         try:
-            poly = vtk_polydata(v, f)
-            reference = median_time(lambda: vtk_mean_gaussian(poly), args.runs)
-            rows["VTK vtkCurvatures mean + Gaussian"] = reference
-        except ImportError:
-            print("  (vtk not installed)")
-        try:
-            import igl
+            import trimesh
+            from trimesh.curvature import discrete_mean_curvature_measure
 
-            rows["libigl cotan L-B mean (cotmatrix+massmatrix)"] = median_time(
-                lambda: igl_cotan_mean(v, f), args.runs
-            )
-            rows["libigl principal_curvature"] = median_time(
-                lambda: igl.principal_curvature(v, f), args.runs
+            mesh = trimesh.Trimesh(v, f, process=False)
+            radius = float(np.sqrt(mesh.area / m) * 2.0)
+            rows["trimesh discrete_mean_curvature_measure"] = median_time(
+                lambda: discrete_mean_curvature_measure(mesh, mesh.vertices, radius),
+                args.runs,
             )
         except ImportError:
-            print("  (libigl not installed)")
-        if m <= args.trimesh_max:
-            try:
-                import trimesh
-                from trimesh.curvature import discrete_mean_curvature_measure
-
-                mesh = trimesh.Trimesh(v, f, process=False)
-                radius = float(np.sqrt(mesh.area / m) * 2.0)
-                rows["trimesh discrete_mean_curvature_measure"] = median_time(
-                    lambda: discrete_mean_curvature_measure(mesh, mesh.vertices, radius),
-                    args.runs,
-                )
-            except ImportError:
-                print("  (trimesh not installed)")
-        width = max(len(k) for k in rows)
-        print(f"  {'':{width}}   time [s]   / VTK   / ours")
-        for name, seconds in rows.items():
-            vs_vtk = f"{seconds / reference:6.2f}" if reference else "     -"
-            print(f"  {name:{width}}   {seconds:8.4f}  {vs_vtk}  {seconds / ours:6.2f}")
-        if reference:
-            print(f"  --> curvatures(all) / VTK(mean+Gaussian) = {ours / reference:.2f}")
-        if not args.no_memory:
-            out = subprocess.run(
-                [sys.executable, __file__, "--memory-child", str(n_faces)],
-                cwd=ROOT,
-                capture_output=True,
-                text=True,
-                check=True,
-            ).stdout.split()
-            rise, kept, reset, mm = (int(x) for x in out)
-            note = "" if reset else " (VmHWM not resettable: upper bound)"
-            print(
-                f"  peak extra memory of curvatures(): {rise / mm:.0f} B/face"
-                f" (result arrays {kept / mm:.0f} B/face){note}"
-            )
+            print("  (trimesh not installed)")
+    width = max(len(k) for k in rows)
+    print(f"  {'':{width}}   time [s]   / VTK   / ours")
+    for name, seconds in rows.items():
+        vs_vtk = f"{seconds / reference:6.2f}" if reference else "     -"
+        print(f"  {name:{width}}   {seconds:8.4f}  {vs_vtk}  {seconds / ours:6.2f}")
+    if reference:
+        print(f"  --> curvatures(all) / VTK(mean+Gaussian) = {ours / reference:.2f}")
+    if not args.no_memory:
+        out = subprocess.run(
+            [sys.executable, __file__, "--memory-child", str(n_faces)],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.split()
+        rise, kept, reset, mm = (int(x) for x in out)
+        note = "" if reset else " (VmHWM not resettable: upper bound)"
+        print(
+            f"  peak extra memory of curvatures(): {rise / mm:.0f} B/face"
+            f" (result arrays {kept / mm:.0f} B/face){note}"
+        )
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ RULE_MAX = 2
 
 
 @njit(cache=True, error_model="numpy")
-def _corner_edges(V, F, t, E):  # type: ignore[no-untyped-def]
+def _corner_edges(V, F, t, E):
     """Fill E[k] = x_{k+2} − x_{k+1} for face t."""
     for k in range(3):
         a = F[t, (k + 2) % 3]
@@ -35,7 +35,7 @@ def _corner_edges(V, F, t, E):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def face_basics(V, F, tol, rule):  # type: ignore[no-untyped-def]
+def face_basics(V, F, tol, rule):
     """Per-face areas, angles, cotangents, normals; per-vertex areas, angle sums, normal sums."""
     m = F.shape[0]
     n = V.shape[0]
@@ -130,7 +130,7 @@ def face_basics(V, F, tol, rule):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def projected_angles(V, F, N, dots, tip, fn, degen, vn, accumulate):  # type: ignore[no-untyped-def]
+def projected_angles(V, F, N, dots, tip, fn, degen, vn, accumulate):
     """Projected tip angles φ' against vertex normals ``vn`` (Eqs. 7–8), their sums,
     and (if ``accumulate``) the tip-rule normal sums ``Σ φ' n_t``.
 
@@ -172,7 +172,7 @@ def projected_angles(V, F, N, dots, tip, fn, degen, vn, accumulate):  # type: ig
 
 
 @njit(cache=True, error_model="numpy")
-def face_and_vertex_curvatures(  # type: ignore[no-untyped-def]
+def face_and_vertex_curvatures(
     V, F, N, dbl, fn, cot, phi, tip, degen, vn, use_tip, area_weighting, e1, e2
 ):
     """One pass: per-face H_t, G_t, ω_t, v_t; per-vertex transfer sums of the
@@ -308,7 +308,7 @@ def face_and_vertex_curvatures(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2):  # type: ignore[no-untyped-def]
+def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2):
     """Sign-coherent φ'-weighted sums of the face directions in each vertex frame (Eq. 22).
 
     ``dir_c``, ``dir_s`` (m, 3): components of v_t in the frame of each corner's
@@ -357,7 +357,7 @@ def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2):  # type: ignore[no-u
 
 
 @njit(cache=True, error_model="numpy")
-def dihedral_sums(V, F, fn, degen):  # type: ignore[no-untyped-def]
+def dihedral_sums(V, F, fn, degen):
     """Per-vertex ``Σ_{edges pq} |pq| β_pq`` over manifold, consistently oriented edges.
 
     Half-edge ``h = 3t + k`` runs ``x_{k+1} → x_{k+2}`` of face t. An edge is
