@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 from test_batch_support import FAKE_COLUMNS, fake_extract, make_cases, read_rows
 
-from lesioncurv.batch import OutputConflictError, format_cell, read_cases_csv, run_batch
+from lesioncurv.batch import (
+    BatchError,
+    OutputConflictError,
+    format_cell,
+    read_cases_csv,
+    run_batch,
+)
 from lesioncurv.batch.csvio import ResultsFile
 
 NAMES = [f"{n:02d}_lesions={n % 3 + 1}.nii" for n in range(6)] + ["06_bad.nii"]
@@ -177,6 +183,12 @@ def test_corrupt_middle_line_is_refused(clean_run, tmp_path):
     output.write_text("\n".join(lines), encoding="utf-8")
     with pytest.raises(OutputConflictError, match="line 4: 1 cells"):
         run(cases_csv, output)
+
+
+def test_unwritable_output_is_a_clear_error(tmp_path):
+    cases_csv = make_cases(tmp_path, ["a.nii"])
+    with pytest.raises(BatchError, match="no_such_folder/features.csv: cannot write the output"):
+        run(cases_csv, tmp_path / "no_such_folder" / "features.csv")
 
 
 def test_second_writer_is_locked_out(tmp_path):

@@ -56,6 +56,22 @@ def wait_for_data_lines(output: Path, count: int, process: subprocess.Popen[str]
     raise AssertionError("the batch wrote no rows")
 
 
+def children_of(pid: int) -> set[int]:
+    """Return the pids of a process's children (Linux)."""
+    found: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found.update(int(child) for child in (task / "children").read_text().split())
+    return found
+
+
+def gone(pid: int) -> bool:
+    """Whether a process has exited (vanished, or a zombie waiting for its reaper)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except (FileNotFoundError, ProcessLookupError):
+        return True
+
+
 def assert_whole_blocks(output: Path) -> set[str]:
     """Check the output has no torn line and no repeated case; return the finished case ids."""
     data = output.read_bytes()
@@ -93,9 +109,16 @@ def test_interrupted_batch_resumes_to_the_clean_result(cases_and_clean, tmp_path
     output = tmp_path / "features.csv"
     process = start_batch(cases_csv, output)
     wait_for_data_lines(output, 4, process)
+    workers = children_of(process.pid)
+    assert len(workers) == 2
     process.send_signal(signal_number)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode != 0
+    for _ in range(100):  # orphaned workers notice within about half a second
+        if all(gone(pid) for pid in workers):
+            break
+        time.sleep(0.05)
+    assert all(gone(pid) for pid in workers), "worker processes outlived the batch"
     if signal_number != signal.SIGKILL:
         assert "KeyboardInterrupt" in stderr  # a clean stop, not a crash
     finished = assert_whole_blocks(output)
@@ -113,9 +136,7 @@ def test_killed_worker_is_an_error_row_then_resumes(cases_and_clean, tmp_path):
     output = tmp_path / "features.csv"
     process = start_batch(cases_csv, output)
     wait_for_data_lines(output, 2, process)
-    children = set()
-    for task in Path(f"/proc/{process.pid}/task").iterdir():
-        children.update(int(pid) for pid in (task / "children").read_text().split())
+    children = children_of(process.pid)
     assert children
     victim = min(children)
     os.kill(victim, signal.SIGKILL)

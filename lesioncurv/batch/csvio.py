@@ -29,7 +29,7 @@ from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from lesioncurv.batch.errors import OutputConflictError
+from lesioncurv.batch.errors import BatchError, OutputConflictError
 
 __all__ = [
     "IDENTITY_COLUMNS",
@@ -143,11 +143,16 @@ def _replace_atomically(path: str, text: str) -> None:
     temporary = f"{path}.tmp-{os.getpid()}"
     descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     try:
-        _write_all(descriptor, text.encode("utf-8"))
-        os.fsync(descriptor)
-    finally:
-        os.close(descriptor)
-    os.replace(temporary, path)
+        try:
+            _write_all(descriptor, text.encode("utf-8"))
+            os.fsync(descriptor)
+        finally:
+            os.close(descriptor)
+        os.replace(temporary, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(temporary)
+        raise
     _fsync_folder(path)
 
 
@@ -213,6 +218,8 @@ class ResultsFile:
         OutputConflictError
             Different columns, configuration or version; a corrupt line; or
             another batch holds the output's lock.
+        BatchError
+            The output (or its folder) cannot be written.
         """
         results = cls(os.fspath(path), header)
         meta = {
@@ -221,14 +228,19 @@ class ResultsFile:
             "columns": header,
             "config": json.loads(json.dumps(config, sort_keys=True, default=repr)),
         }
-        results._lock_sidecar()
         try:
+            results._lock_sidecar()
             if resume and os.path.exists(results.path):
                 results._check_sidecar(meta)
                 results._load_existing(set(case_ids))
             results._write_sidecar(meta)
             results._rewrite(list(results.kept.values()))
             results._descriptor = os.open(results.path, os.O_WRONLY | os.O_APPEND)
+        except OSError as error:
+            results.close()
+            raise BatchError(
+                f"{results.path}: cannot write the output ({error.strerror or error})"
+            ) from error
         except BaseException:
             results.close()
             raise

@@ -1,0 +1,256 @@
+"""Benchmark: batch throughput with 1 and 2 local workers and a Dask LocalCluster (issue 4),
+and the peak memory of one 512 × 512 × 300 volume holding an organ-size label.
+
+Part (a) writes 200 small phantom cases (random ellipsoids of 8–20 mm semi-axes,
+96 × 96 × 40 voxels of 0.8 × 0.8 × 2 mm, NIfTI) and a PyRadiomics-style cases CSV, then runs
+:func:`lesioncurv.batch.run_batch` with the default configuration (every
+curvature method) and reports cases/s for ``jobs=1``, ``jobs=2`` and a
+``distributed.LocalCluster`` of 2 single-threaded worker processes (its start-up
+is timed apart). Throughput counts everything a user waits for, worker start-up
+included. The runner's own cost per case is measured with a case function that
+does nothing (``--overhead``), and compared with calling ``extract`` in a plain
+loop in this process.
+
+Part (b) writes one 512 × 512 × 300 mask (0.7 × 0.7 × 1.5 mm) holding a
+1-litre ellipsoid (about 1.4 million voxels, an organ) and runs it through
+``run_batch`` in a fresh interpreter; the peak resident memory of the worker
+process that ran the case is read with ``resource.getrusage(RUSAGE_CHILDREN)``.
+
+Other engineers may share the 2 cores: the load average is printed beside each
+figure; take the final numbers on a quiet machine.
+
+Run: ``python benchmarks/bench_batch.py [--cases 200] [--skip-dask] [--skip-big]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import nibabel as nib
+import numpy as np
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+if str(REPOSITORY) not in sys.path:
+    sys.path.insert(0, str(REPOSITORY))  # run from a checkout without installing
+
+SMALL_SHAPE = (96, 96, 40)
+SMALL_SPACING = (0.8, 0.8, 2.0)
+BIG_SHAPE = (512, 512, 300)
+BIG_SPACING = (0.7, 0.7, 1.5)
+BIG_SEMI_AXES_MM = (80.0, 60.0, 50.0)  # 4/3·π·abc ≈ 1.0 litre
+
+
+def noop_case(mask, *, label=None, config=None, image=None, case_id=None):
+    """Return one empty-feature row without reading anything (measures the runner alone)."""
+    return [{"case_id": case_id, "status": "ok", "error": "", "source": mask, "label": 1}]
+
+
+def ellipsoid_mask(
+    shape: tuple[int, int, int],
+    spacing: tuple[float, float, float],
+    semi_axes: np.ndarray,
+    rotation: np.ndarray,
+    centre: np.ndarray,
+) -> np.ndarray:
+    """Return a uint8 mask of a rotated ellipsoid (mm units) on a grid."""
+    axes = [np.arange(n, dtype=np.float32) * s for n, s in zip(shape, spacing, strict=True)]
+    inside = np.zeros(shape, dtype=np.uint8)
+    # one k-slab at a time keeps the float temporaries small even on the big grid
+    x, y = np.meshgrid(axes[0] - centre[0], axes[1] - centre[1], indexing="ij")
+    for k, z in enumerate(axes[2] - centre[2]):
+        local = np.stack([x, y, np.full_like(x, z)], axis=-1) @ rotation.astype(np.float32)
+        inside[:, :, k] = ((local / semi_axes.astype(np.float32)) ** 2).sum(axis=-1) <= 1
+    return inside
+
+
+def random_rotation(generator: np.random.Generator) -> np.ndarray:
+    """Return a uniformly random 3-D rotation matrix."""
+    q, r = np.linalg.qr(generator.normal(size=(3, 3)))
+    q *= np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    return q
+
+
+def write_nifti(path: Path, labels: np.ndarray, spacing: tuple[float, float, float]) -> None:
+    """Write a label volume as NIfTI with a diagonal affine."""
+    affine = np.diag([*spacing, 1.0])
+    nib.save(nib.Nifti1Image(labels, affine), str(path))
+
+
+def write_small_cases(folder: Path, count: int, *, seed: int = 0) -> Path:
+    """Write ``count`` ellipsoid phantoms and their cases CSV; return the CSV."""
+    generator = np.random.default_rng(seed)
+    extent = np.array(SMALL_SHAPE) * np.array(SMALL_SPACING)
+    rows = [("Image", "Mask", "Label", "phantom")]
+    for number in range(count):
+        semi_axes = generator.uniform(8.0, 20.0, size=3)
+        centre = extent / 2 + generator.uniform(-3, 3, size=3)
+        labels = ellipsoid_mask(
+            SMALL_SHAPE, SMALL_SPACING, semi_axes, random_rotation(generator), centre
+        )
+        name = f"phantom_{number:03d}.nii.gz"
+        write_nifti(folder / name, labels, SMALL_SPACING)
+        rows.append(("", name, "", "ellipsoid"))
+    cases_csv = folder / "cases.csv"
+    with open(cases_csv, "w", newline="") as handle:
+        csv.writer(handle).writerows(rows)
+    return cases_csv
+
+
+def load() -> str:
+    """Return the 1-minute load average as text."""
+    return f"load {os.getloadavg()[0]:.2f}"
+
+
+def timed_batch(cases, output: Path, **options) -> tuple[float, object]:
+    """Return (cases/s, summary) of one fresh batch run."""
+    from lesioncurv.batch import run_batch
+
+    for leftover in (output, Path(f"{output}.batch.json")):
+        leftover.unlink(missing_ok=True)
+    summary = run_batch(cases, output, progress=False, resume=False, **options)
+    assert summary.failed == 0, f"{summary.failed} cases failed"
+    return len(cases) / summary.elapsed, summary
+
+
+def throughput(folder: Path, count: int, *, with_dask: bool, overhead: bool) -> None:
+    """Print part (a): cases/s with 1 and 2 workers and on a Dask LocalCluster."""
+    from lesioncurv.batch import read_cases_csv
+    from lesioncurv.rows import extract
+
+    started = time.perf_counter()
+    cases = read_cases_csv(write_small_cases(folder, count))
+    print(
+        f"(a) {count} phantom cases {SMALL_SHAPE} written in {time.perf_counter() - started:.1f} s"
+    )
+
+    started = time.perf_counter()
+    for case in cases[:20]:
+        extract(case.mask, case_id=case.case_id)
+    in_process = 20 / (time.perf_counter() - started)
+    print(f"    extract() in a plain loop, this process:     {in_process:6.2f} cases/s ({load()})")
+
+    one, _ = timed_batch(cases, folder / "jobs1.csv", jobs=1)
+    print(f"    run_batch jobs=1:                            {one:6.2f} cases/s ({load()})")
+    two, _ = timed_batch(cases, folder / "jobs2.csv", jobs=2)
+    print(f"    run_batch jobs=2:                            {two:6.2f} cases/s ({load()})")
+    print(f"    speed-up 1 -> 2 workers:                     {two / one:6.2f}x (target >= 1.8x)")
+
+    if overhead:
+        import bench_batch  # this file as a module, so worker processes can import noop_case
+
+        columns = ["case_id", "status", "error", "source", "label", "component", "elapsed_s"]
+        noop, _ = timed_batch(
+            cases, folder / "noop.csv", jobs=1, case_function=bench_batch.noop_case, columns=columns
+        )
+        print(
+            f"    runner alone (no-op case, jobs=1):           {noop:6.1f} cases/s "
+            f"= {1000 / noop:.1f} ms per case incl. one worker start ({load()})"
+        )
+
+    if with_dask:
+        from distributed import LocalCluster
+
+        started = time.perf_counter()
+        with LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        ) as cluster:
+            print(
+                f"    Dask LocalCluster(2 workers) started in {time.perf_counter() - started:.1f} s"
+            )
+            rate, _ = timed_batch(cases, folder / "dask.csv", scheduler=cluster.scheduler_address)
+            print(
+                f"    run_batch on the LocalCluster:               {rate:6.2f} cases/s ({load()})"
+            )
+            print(f"    Dask / jobs=1:                               {rate / one:6.2f}x")
+
+
+BIG_CHILD = """
+import json, resource, sys, time
+sys.path[:0] = {paths!r}
+from lesioncurv.batch import Case, run_batch
+started = time.perf_counter()
+summary = run_batch([Case("organ", {mask!r})], {output!r}, jobs=1, progress=False, resume=False)
+seconds = time.perf_counter() - started
+worker_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+driver_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps({{"ok": summary.ok, "seconds": seconds, "worker_kib": worker_kib,
+                  "driver_kib": driver_kib}}))
+"""
+
+
+def big_volume(folder: Path) -> None:
+    """Print part (b): peak RSS of the worker that extracts one organ-size label."""
+    generator = np.random.default_rng(1)
+    extent = np.array(BIG_SHAPE) * np.array(BIG_SPACING)
+    started = time.perf_counter()
+    labels = ellipsoid_mask(
+        BIG_SHAPE, BIG_SPACING, np.array(BIG_SEMI_AXES_MM), random_rotation(generator), extent / 2
+    )
+    voxels = int(labels.sum())
+    mask = folder / "organ_512x512x300.nii.gz"
+    write_nifti(mask, labels, BIG_SPACING)
+    del labels
+    print(
+        f"(b) {BIG_SHAPE} mask, label of {voxels} voxels "
+        f"({voxels * np.prod(BIG_SPACING) / 1e6:.2f} litre), written in "
+        f"{time.perf_counter() - started:.1f} s"
+    )
+    script = BIG_CHILD.format(
+        paths=[str(REPOSITORY)], mask=str(mask), output=str(folder / "organ.csv")
+    )
+    finished = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, check=True
+    )
+    result = json.loads(finished.stdout.strip().splitlines()[-1])
+    assert result["ok"] == 1, finished.stderr
+    volume_mib = np.prod(BIG_SHAPE) / 2**20
+    worker_mib, driver_mib = result["worker_kib"] / 1024, result["driver_kib"] / 1024
+    print(
+        f"    run_batch on it: {result['seconds']:.1f} s; peak RSS of the worker process "
+        f"{worker_mib:.0f} MiB, of the driver {driver_mib:.0f} MiB ({load()})"
+    )
+    print(
+        f"    (the volume alone is {volume_mib:.0f} MiB as uint8, "
+        f"{8 * volume_mib:.0f} MiB as float64)"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--cases", type=int, default=200)
+    parser.add_argument("--skip-dask", action="store_true")
+    parser.add_argument("--skip-big", action="store_true")
+    parser.add_argument("--skip-small", action="store_true")
+    parser.add_argument("--overhead", action="store_true", help="also time a no-op case function")
+    args = parser.parse_args()
+    print(f"{os.cpu_count()} cores, {load()}, Python {sys.version.split()[0]}")
+    with tempfile.TemporaryDirectory(prefix="bench_batch_") as folder:
+        if not args.skip_small:
+            throughput(
+                Path(folder), args.cases, with_dask=not args.skip_dask, overhead=args.overhead
+            )
+        if not args.skip_big:
+            big_volume(Path(folder))
+    print(
+        f"peak RSS of this benchmark process: "
+        f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB"
+    )
+
+
+if __name__ == "__main__":
+    main()
