@@ -75,7 +75,7 @@ def test_each_failure_becomes_an_error_row_and_the_rest_finish(tmp_path):
 def test_memory_limit_without_proc_uses_rlimit(tmp_path, monkeypatch):
     monkeypatch.setattr(worker_module, "_PROC_STATM_AVAILABLE", False)
     cases = read_cases_csv(make_cases(tmp_path, ["a_hog.nii", "b.nii"]))
-    summary = batch(cases, tmp_path / "out.csv", jobs=1, memory_limit=2**30)
+    summary = batch(cases, tmp_path / "out.csv", jobs=1, memory_limit=2 * 2**30)
     rows = read_rows(tmp_path / "out.csv")
     assert (summary.ok, summary.failed) == (1, 1)
     assert rows[0]["error"].startswith("MemoryLimit: the case ran out of memory (MemoryError")
