@@ -9,7 +9,14 @@ from pathlib import Path
 import pytest
 from test_batch_support import FAKE_COLUMNS, fake_extract, make_cases, read_rows
 
-from lesioncurv.batch import BatchError, BatchSummary, Case, read_cases_csv, run_batch
+from lesioncurv.batch import (
+    BatchError,
+    BatchSummary,
+    Case,
+    default_jobs,
+    read_cases_csv,
+    run_batch,
+)
 from lesioncurv.batch import worker as worker_module
 
 
@@ -73,7 +80,7 @@ def test_each_failure_becomes_an_error_row_and_the_rest_finish(tmp_path):
 
 
 def test_memory_limit_without_proc_uses_rlimit(tmp_path, monkeypatch):
-    monkeypatch.setattr(worker_module, "_PROC_STATM_AVAILABLE", False)
+    monkeypatch.setattr(worker_module, "_can_watch_memory", lambda: False)
     cases = read_cases_csv(make_cases(tmp_path, ["a_hog.nii", "b.nii"]))
     summary = batch(cases, tmp_path / "out.csv", jobs=1, memory_limit=2 * 2**30)
     rows = read_rows(tmp_path / "out.csv")
@@ -102,6 +109,10 @@ def test_progress_bar_on_request_and_off_when_not_a_terminal(tmp_path, capsys):
     assert "2/2" in shown and "failed=1" in shown and "ok=1" in shown and "case/s" in shown
     run_batch(cases, tmp_path / "auto.csv", case_function=fake_extract, columns=FAKE_COLUMNS)
     assert capsys.readouterr().err == ""  # pytest's stderr is not a terminal
+
+
+def test_default_jobs_is_the_cores_this_process_may_use():
+    assert default_jobs() == len(os.sched_getaffinity(0))
 
 
 def test_summary_is_one_line():

@@ -9,10 +9,11 @@ case at a time over a pipe. While a case runs the parent watches three things:
   end-of-file means the child died (segfault, ``os._exit``, OOM killer, a
   ``kill`` by hand) and the case becomes a ``WorkerCrashed`` error;
 - the clock: past ``case_timeout`` the child is killed (``Timeout`` error);
-- the child's resident set size (``/proc/<pid>/statm``): above
-  ``memory_limit`` the child is killed (``MemoryLimit`` error). Where
-  ``/proc`` is missing the child limits its own address space with
-  ``RLIMIT_AS`` instead, and a ``MemoryError`` becomes the same error.
+- the child's resident set size (``/proc/<pid>/statm``, or psutil where
+  there is no ``/proc`` and psutil is installed): above ``memory_limit`` the
+  child is killed (``MemoryLimit`` error). Otherwise the child limits its own
+  address space with ``RLIMIT_AS`` instead, and a ``MemoryError`` becomes the
+  same error.
 
 A killed or crashed child is replaced before the next case, so one bad case
 costs one interpreter start (about a second) and never the batch. The child
@@ -59,6 +60,21 @@ _THREAD_VARIABLES = (
     "ITK_GLOBAL_DEFAULT_NUMBER_OF_THREADS",
 )
 _PROC_STATM_AVAILABLE = os.path.exists(f"/proc/{os.getpid()}/statm")
+
+
+def _psutil_available() -> bool:
+    """Whether psutil (optional) can read other processes' memory where /proc cannot."""
+    try:
+        import psutil  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _can_watch_memory() -> bool:
+    """Whether the parent can read a child's resident memory (else the child uses RLIMIT_AS)."""
+    return _PROC_STATM_AVAILABLE or _psutil_available()
+
 
 # The child is started with ``python -c`` and this bootstrap, so it finds the
 # same modules as its parent (the parent's sys.path, e.g. pytest's test folder)
@@ -210,7 +226,7 @@ class CaseWorker:
             "config": self.settings.config,
             "case_function": self.settings.case_function,
             "memory_limit": self.settings.memory_limit,
-            "rlimit_fallback": not _PROC_STATM_AVAILABLE,
+            "rlimit_fallback": not _can_watch_memory(),
         }
         try:
             assert self._process.stdin is not None
@@ -298,7 +314,7 @@ class CaseWorker:
         except (BrokenPipeError, OSError):
             return self._crash_result(case, started, None)
         deadline = started + self.settings.case_timeout if self.settings.case_timeout else None
-        watch_memory = self.settings.memory_limit if _PROC_STATM_AVAILABLE else None
+        watch_memory = self.settings.memory_limit if _can_watch_memory() else None
         message = self._wait_for_message(deadline, memory_limit=watch_memory)
         elapsed = time.monotonic() - started
         if isinstance(message, CaseResult):
@@ -355,6 +371,13 @@ class CaseWorker:
         """Return the child's resident set size in bytes (0 if unknown)."""
         if self._process is None:
             return 0
+        if not _PROC_STATM_AVAILABLE:
+            import psutil
+
+            try:
+                return int(psutil.Process(self._process.pid).memory_info().rss)
+            except psutil.Error:
+                return 0
         try:
             with open(f"/proc/{self._process.pid}/statm", "rb") as handle:
                 fields = handle.read().split()
@@ -448,6 +471,19 @@ def _run_one(function: Callable[..., Any], config: Any, case: Case) -> CaseResul
         )
 
 
+def _limit_address_space(limit: int) -> None:
+    """Cap this process's address space (best effort: some systems do not enforce it)."""
+    try:
+        import resource
+
+        _, hard = resource.getrlimit(resource.RLIMIT_AS)
+        if hard != resource.RLIM_INFINITY:
+            limit = min(limit, hard)
+        resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+    except (ImportError, ValueError, OSError) as error:
+        print(f"lesioncurv batch worker: memory limit not enforced ({error})", file=sys.stderr)
+
+
 def serve() -> None:
     """Run the child's loop: read the init message, then answer one case at a time."""
     # Our stdout is the result pipe: keep it on a private descriptor and send
@@ -466,10 +502,7 @@ def serve() -> None:
     init = message[1]
     try:
         if init["memory_limit"] and init["rlimit_fallback"]:
-            import resource
-
-            limit = int(init["memory_limit"])
-            resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+            _limit_address_space(int(init["memory_limit"]))
         function = _load_case_function(init["case_function"])
     except BaseException as error:
         _write_frame(results, ("init-error", f"{type(error).__name__}: {error}"))
