@@ -22,6 +22,7 @@ from lesioncurv.surface.levelset import (
 from lesioncurv.surface.marching import binary_surface, level_set_surface
 from lesioncurv.surface.remesh import FieldSampler, relax_onto_level_set
 from lesioncurv.surface.smoothing import taubin_smooth
+from lesioncurv.surface.topology import signed_volume
 
 __all__ = ["DEFAULT_SURFACE_MODE", "SURFACE_MODES", "SurfaceMode", "run_mode"]
 
@@ -50,6 +51,17 @@ def _auto(value: float, fallback: float) -> float:
     return float(value) if value > 0 else float(fallback)
 
 
+# A smoothed field that keeps less than this fraction of the voxel volume has
+# erased the lesion rather than smoothed it.
+_MIN_KEPT_VOLUME_FRACTION = 0.25
+
+
+def _keeps_volume(field: np.ndarray, fine_spacing: np.ndarray, voxel_volume: float) -> bool:
+    """Return True when the region ``field > 0`` holds a fair share of the lesion's voxel volume."""
+    kept = np.count_nonzero(field > 0) * float(np.prod(fine_spacing))
+    return kept >= _MIN_KEPT_VOLUME_FRACTION * voxel_volume
+
+
 def _level_set_mesh(
     region: np.ndarray,
     spacing: np.ndarray,
@@ -75,9 +87,10 @@ def _level_set_mesh(
     distance = signed_distance(padded, spacing)
     fine = upsample(distance, factors, order=int(interpolation_order))
     field = shape_field(fine, padded, factors, fine_spacing)
-    if not np.any(field > 0):
-        # Smoothing erased the whole lesion (far smaller than the smoothing
-        # length): mesh the unsmoothed distance rather than nothing.
+    # If smoothing erased (nearly) the whole lesion — it is thinner than the
+    # smoothing length everywhere — mesh the unsmoothed distance instead.
+    fallback = not _keeps_volume(field, fine_spacing, np.count_nonzero(region) * np.prod(spacing))
+    if fallback:
         field = fine
     # Keep the border outside whatever the smoothing did.
     field[[0, -1], :, :] = np.minimum(field[[0, -1], :, :], -fine_spacing.min())
@@ -86,16 +99,22 @@ def _level_set_mesh(
     field = clear_level(field, level=0.0, clearance=node_clearance * fine_spacing.min())
     vertices, faces = level_set_surface(field, level=0.0)
     if relax_iterations > 0:
-        vertices = relax_onto_level_set(
+        relaxed = relax_onto_level_set(
             vertices,
             faces,
             FieldSampler(field),
             iterations=int(relax_iterations),
             metric=fine_spacing,
         )
+        # Safety net: relaxation must even out triangles, not change the shape.
+        before = signed_volume(vertices * fine_spacing, faces)
+        after = signed_volume(relaxed * fine_spacing, faces)
+        if after > 0 and abs(after - before) <= 0.1 * abs(before):
+            vertices = relaxed
     info: dict[str, object] = {
         "fine_spacing_mm": fine_spacing.tolist(),
         "refinement": factors.tolist(),
+        "fell_back_to_unsmoothed": fallback,
     }
     return vertices / factors - pad, faces, info
 

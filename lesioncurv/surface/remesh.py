@@ -16,23 +16,31 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from lesioncurv.surface.smoothing import umbrella_operator
+from lesioncurv.surface.smoothing import face_normals, revert_folds, umbrella_operator
 
 __all__ = ["FieldSampler", "relax_onto_level_set"]
 
 
 class FieldSampler:
-    """Samples a scalar field and its gradient at fractional grid indices (cubic / linear)."""
+    """Samples a scalar field (trilinear or spline) and its gradient at fractional grid indices."""
 
-    def __init__(self, field: np.ndarray) -> None:
+    def __init__(self, field: np.ndarray, *, order: int = 1) -> None:
         self.field = np.asarray(field, dtype=np.float64)
-        self.coefficients = ndimage.spline_filter(self.field, order=3, mode="nearest")
+        # Trilinear (order 1) is the interpolant marching cubes itself assumes;
+        # a cubic spline's zero set strays from it where the field has
+        # grid-scale detail (single voxels), and the projection then balloons.
+        self.order = int(order)
+        self.coefficients = (
+            self.field
+            if self.order == 1
+            else ndimage.spline_filter(self.field, order=self.order, mode="nearest")
+        )
         self.gradient = [np.asarray(g) for g in np.gradient(self.field)]
 
     def value(self, points: np.ndarray) -> np.ndarray:
-        """Return the field at ``points`` (k, 3) in index units (cubic spline)."""
+        """Return the field at ``points`` (k, 3) in index units."""
         return ndimage.map_coordinates(
-            self.coefficients, points.T, order=3, mode="nearest", prefilter=False
+            self.coefficients, points.T, order=self.order, mode="nearest", prefilter=False
         )
 
     def grad(self, points: np.ndarray) -> np.ndarray:
@@ -84,6 +92,8 @@ def relax_onto_level_set(
     """
     umbrella = umbrella_operator(faces, len(vertices))
     world = vertices * metric
+    start = world.copy()
+    reference = face_normals(world, faces)
     for _ in range(int(iterations)):
         gradient = sampler.grad(world / metric) / metric  # per mm
         normal = gradient / np.maximum(np.linalg.norm(gradient, axis=1, keepdims=True), 1e-12)
@@ -93,5 +103,13 @@ def relax_onto_level_set(
         limit = max_shift * metric.min()
         length = np.linalg.norm(move, axis=1, keepdims=True)
         move *= np.minimum(1.0, limit / np.maximum(length, 1e-12))
-        world = sampler.project((world + move) / metric) * metric
+        proposed = sampler.project((world + move) / metric) * metric
+        # Newton steps can jump where the field is thin or flat: keep every
+        # vertex within one fine node of where marching cubes put it, and
+        # undo any move that folds a face.
+        shift = proposed - start
+        shift_length = np.linalg.norm(shift, axis=1, keepdims=True)
+        bound = metric.min()
+        proposed = start + shift * np.minimum(1.0, bound / np.maximum(shift_length, 1e-12))
+        world = revert_folds(world, proposed, faces, reference)
     return world / metric
