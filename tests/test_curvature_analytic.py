@@ -97,8 +97,11 @@ def test_plane_is_flat() -> None:
         v, f = meshes.plane(kind)
         c = curvatures(v, f)
         for key, value in c.items():
-            if key.startswith(("H_", "G_", "k1_", "k2_")):
+            if key.startswith(("H_", "G_")):
                 np.testing.assert_allclose(value, 0.0, atol=1e-12, err_msg=key)
+            elif key.startswith(("k1_", "k2_")):
+                # k = H ± sqrt(H² − G): a roundoff G of -1e-16 becomes |k| ~ 1e-8
+                np.testing.assert_allclose(value, 0.0, atol=1e-7, err_msg=key)
 
 
 def test_saddle_has_negative_gaussian() -> None:

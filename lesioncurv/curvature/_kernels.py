@@ -36,19 +36,20 @@ def _corner_edges(V, F, t, E):
 
 @njit(cache=True, error_model="numpy")
 def face_basics(V, F, tol, rule):
-    """Per-face areas, angles, cotangents, normals; per-vertex areas, angle sums, normal sums."""
+    """Per-face areas, corner dot products, cotangents, unit normals, degeneracy;
+    per-vertex A_p/3, mixed Voronoi areas, a fallback normal and (``"area"``,
+    ``"max"`` rules) the vertex-normal sums. Tip angles are ``atan2(2A_t, dots)``,
+    evaluated afterwards by numpy's SIMD ``arctan2``."""
     m = F.shape[0]
     n = V.shape[0]
-    N = np.empty((m, 3))
+    N = np.empty(3)
+    sq = np.empty(3)
     dbl = np.empty(m)
-    sq = np.empty((m, 3))
     dots = np.empty((m, 3))
-    tip = np.empty((m, 3))
     cot = np.zeros((m, 3))
     fn = np.zeros((m, 3))
     degen = np.empty(m, dtype=np.bool_)
     vertex_area = np.zeros(n)
-    tip_sum = np.zeros(n)
     mixed = np.zeros(n)
     normal_sum = np.zeros((n, 3))
     fallback = np.zeros((n, 3))
@@ -56,18 +57,15 @@ def face_basics(V, F, tol, rule):
     E = np.empty((3, 3))
     for t in range(m):
         _corner_edges(V, F, t, E)
-        nx = E[1, 1] * E[2, 2] - E[1, 2] * E[2, 1]
-        ny = E[1, 2] * E[2, 0] - E[1, 0] * E[2, 2]
-        nz = E[1, 0] * E[2, 1] - E[1, 1] * E[2, 0]
-        N[t, 0] = nx
-        N[t, 1] = ny
-        N[t, 2] = nz
-        d2 = math.sqrt(nx * nx + ny * ny + nz * nz)
+        N[0] = E[1, 1] * E[2, 2] - E[1, 2] * E[2, 1]
+        N[1] = E[1, 2] * E[2, 0] - E[1, 0] * E[2, 2]
+        N[2] = E[1, 0] * E[2, 1] - E[1, 1] * E[2, 0]
+        d2 = math.sqrt(N[0] * N[0] + N[1] * N[1] + N[2] * N[2])
         dbl[t] = d2
         longest = 0.0
         for k in range(3):
             s = E[k, 0] * E[k, 0] + E[k, 1] * E[k, 1] + E[k, 2] * E[k, 2]
-            sq[t, k] = s
+            sq[k] = s
             if s > longest:
                 longest = s
             k1 = (k + 1) % 3
@@ -76,108 +74,154 @@ def face_basics(V, F, tol, rule):
             dots[t, k] = 0.0 - (E[k1, 0] * E[k2, 0] + E[k1, 1] * E[k2, 1] + E[k1, 2] * E[k2, 2])
         bad = d2 <= tol * longest
         degen[t] = bad
+        for k in range(3):
+            vertex_area[F[t, k]] += d2 / 6.0
+        if bad:
+            continue
         area = 0.5 * d2
-        inv = 0.0 if bad else 1.0 / d2
+        inv = 1.0 / d2
         for i in range(3):
-            fn[t, i] = N[t, i] * inv
+            fn[t, i] = N[i] * inv
         obtuse = False
         for k in range(3):
-            # same formula as the projected angle, so φ' = φ exactly on a flat umbrella
-            tip[t, k] = math.atan2(d2, dots[t, k])
             cot[t, k] = dots[t, k] * inv
             if dots[t, k] < 0.0:
                 obtuse = True
         for k in range(3):
             p = F[t, k]
-            vertex_area[p] += d2 / 6.0
-            tip_sum[p] += tip[t, k]
-            if bad:
-                continue
             has_face[p] = True
             k1 = (k + 1) % 3
             k2 = (k + 2) % 3
             if obtuse:
                 mixed[p] += (0.5 if dots[t, k] < 0.0 else 0.25) * area
             else:
-                mixed[p] += (sq[t, k2] * cot[t, k2] + sq[t, k1] * cot[t, k1]) / 8.0
+                mixed[p] += (sq[k2] * cot[t, k2] + sq[k1] * cot[t, k1]) / 8.0
             if fallback[p, 0] == 0.0 and fallback[p, 1] == 0.0 and fallback[p, 2] == 0.0:
                 for i in range(3):
                     fallback[p, i] = fn[t, i]
-            if rule == RULE_ANGLE:
-                w = tip[t, k] * inv
-            elif rule == RULE_AREA:
+            if rule == RULE_AREA:
                 w = 1.0
+            elif rule == RULE_MAX:
+                w = 1.0 / (sq[k1] * sq[k2])
             else:
-                w = 1.0 / (sq[t, k1] * sq[t, k2])
+                continue
             for i in range(3):
-                normal_sum[p, i] += w * N[t, i]
-    return (
-        N,
-        dbl,
-        sq,
-        dots,
-        tip,
-        cot,
-        fn,
-        degen,
-        vertex_area,
-        tip_sum,
-        mixed,
-        normal_sum,
-        fallback,
-        has_face,
-    )
+                normal_sum[p, i] += w * N[i]
+    return dbl, dots, cot, fn, degen, vertex_area, mixed, normal_sum, fallback, has_face
 
 
 @njit(cache=True, error_model="numpy")
-def projected_angles(V, F, N, dots, tip, fn, degen, vn, accumulate):
-    """Projected tip angles φ' against vertex normals ``vn`` (Eqs. 7–8), their sums,
-    and (if ``accumulate``) the tip-rule normal sums ``Σ φ' n_t``.
-
-    ``φ' = atan2(|n·N_t|, e1·e2 − (n·e1)(n·e2))`` with e1, e2 the edges leaving
-    the corner. A degenerate face has no plane to project from: its ``φ'`` is
-    its tip angle ``φ``, so it adds nothing to the angle deficit.
-    """
-    m = F.shape[0]
-    n = V.shape[0]
-    phi = np.empty((m, 3))
-    phi_sum = np.zeros(n)
-    valid_sum = np.zeros(n)
-    normal_sum = np.zeros((n, 3))
-    for t in range(m):
-        if degen[t]:
-            for k in range(3):
-                phi[t, k] = tip[t, k]
-                phi_sum[F[t, k]] += tip[t, k]
-            continue
+def angle_sums(F, angles, fn, degen, n, want_normals):
+    """Per-vertex ``Σ a_tp`` (all faces), ``Σ a_tp`` (non-degenerate faces) and,
+    if ``want_normals``, ``Σ a_tp n_t`` (the angle / tip normal rules)."""
+    total = np.zeros(n)
+    valid = np.zeros(n)
+    normal_sum = np.zeros((n, 3)) if want_normals else np.zeros((0, 3))
+    for t in range(F.shape[0]):
+        good = not degen[t]
         for k in range(3):
             p = F[t, k]
-            q1 = F[t, (k + 1) % 3]
-            q2 = F[t, (k + 2) % 3]
-            ne1 = 0.0
-            ne2 = 0.0
-            nN = 0.0
-            for i in range(3):
-                ne1 += vn[p, i] * (V[q1, i] - V[p, i])
-                ne2 += vn[p, i] * (V[q2, i] - V[p, i])
-                nN += vn[p, i] * N[t, i]
-            a = math.atan2(abs(nN), dots[t, k] - ne1 * ne2)
-            phi[t, k] = a
-            phi_sum[p] += a
-            valid_sum[p] += a
-            if accumulate:
-                for i in range(3):
-                    normal_sum[p, i] += a * fn[t, i]
-    return phi, phi_sum, valid_sum, normal_sum
+            a = angles[t, k]
+            total[p] += a
+            if good:
+                valid[p] += a
+                if want_normals:
+                    normal_sum[p, 0] += a * fn[t, 0]
+                    normal_sum[p, 1] += a * fn[t, 1]
+                    normal_sum[p, 2] += a * fn[t, 2]
+    return total, valid, normal_sum
 
 
 @njit(cache=True, error_model="numpy")
-def face_and_vertex_curvatures(
-    V, F, N, dbl, fn, cot, phi, tip, degen, vn, use_tip, area_weighting, e1, e2
-):
+def normalise(vectors, fallback):
+    """Unit rows of ``vectors``; a zero row takes ``fallback``'s row (zero stays zero)."""
+    n = vectors.shape[0]
+    out = np.empty((n, 3))
+    for p in range(n):
+        x = vectors[p, 0]
+        y = vectors[p, 1]
+        z = vectors[p, 2]
+        length = math.sqrt(x * x + y * y + z * z)
+        if length == 0.0:
+            x = fallback[p, 0]
+            y = fallback[p, 1]
+            z = fallback[p, 2]
+            length = math.sqrt(x * x + y * y + z * z)
+            if length == 0.0:
+                length = 1.0
+        out[p, 0] = x / length
+        out[p, 1] = y / length
+        out[p, 2] = z / length
+    return out
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def tangent_frame(nx, ny, nz):
+    """Deterministic tangent frame of a unit normal: e1 = (h × n)⁰, e2 = n × e1,
+    with h = z unless |n_z| >= 0.9, then h = x."""
+    if abs(nz) < 0.9:  # h = (0, 0, 1): h x n = (-ny, nx, 0)
+        ax = -ny
+        ay = nx
+        az = 0.0
+    else:  # h = (1, 0, 0): h x n = (0, -nz, ny)
+        ax = 0.0
+        ay = -nz
+        az = ny
+    length = math.sqrt(ax * ax + ay * ay + az * az)
+    if length > 0.0:
+        ax /= length
+        ay /= length
+        az /= length
+    bx = ny * az - nz * ay
+    by = nz * ax - nx * az
+    bz = nx * ay - ny * ax
+    return ax, ay, az, bx, by, bz
+
+
+@njit(cache=True, error_model="numpy")
+def projected_angle_arguments(V, F, dbl, dots, degen, vn):
+    """Arguments ``(y, x)`` (m, 3) of the projected tip angles ``φ' = atan2(y, x)`` (Eqs. 7–8).
+
+    ``y = |n·N_t|``, ``x = e1·e2 − (n·e1)(n·e2)`` with e1, e2 the edges leaving
+    the corner and n the vertex normal. A degenerate face has no plane to
+    project from: its arguments are those of its tip angle, so ``φ' = φ`` and it
+    adds nothing to the angle deficit.
+    """
+    m = F.shape[0]
+    y = np.empty((m, 3))
+    x = np.empty((m, 3))
+    E = np.empty((3, 3))
+    for t in range(m):
+        d2 = dbl[t]
+        if degen[t]:
+            for k in range(3):
+                y[t, k] = d2
+                x[t, k] = dots[t, k]
+            continue
+        _corner_edges(V, F, t, E)
+        nx = E[1, 1] * E[2, 2] - E[1, 2] * E[2, 1]
+        ny = E[1, 2] * E[2, 0] - E[1, 0] * E[2, 2]
+        nz = E[1, 0] * E[2, 1] - E[1, 1] * E[2, 0]
+        for k in range(3):
+            p = F[t, k]
+            k1 = (k + 1) % 3
+            k2 = (k + 2) % 3
+            n0 = vn[p, 0]
+            n1 = vn[p, 1]
+            n2 = vn[p, 2]
+            # edges leaving corner k: e1 = E_{k+2}, e2 = -E_{k+1}
+            ne1 = n0 * E[k2, 0] + n1 * E[k2, 1] + n2 * E[k2, 2]
+            ne2 = -(n0 * E[k1, 0] + n1 * E[k1, 1] + n2 * E[k1, 2])
+            y[t, k] = abs(n0 * nx + n1 * ny + n2 * nz)
+            x[t, k] = dots[t, k] - ne1 * ne2
+    return y, x
+
+
+@njit(cache=True, error_model="numpy")
+def face_and_vertex_curvatures(V, F, dbl, fn, cot, phi, tip, degen, vn, use_tip, area_weighting):
     """One pass: per-face H_t, G_t, ω_t, v_t; per-vertex transfer sums of the
     triangular H and G, the barycentric corner means and the cotan Laplacian·n_p;
-    v_t in each corner's vertex frame ``(e1, e2)`` and its doubled-angle sums."""
+    v_t in each corner's vertex frame (:func:`tangent_frame`) and its doubled-angle sums."""
     m = F.shape[0]
     n = V.shape[0]
     H = np.zeros(m)
@@ -290,7 +334,7 @@ def face_and_vertex_curvatures(
             w_sum[p] += wt
             H_num[p] += wt * Ht
             G_num[p] += wt * Gt
-            nN = C[k, 0] * N[t, 0] + C[k, 1] * N[t, 1] + C[k, 2] * N[t, 2]
+            nN = (C[k, 0] * fn[t, 0] + C[k, 1] * fn[t, 1] + C[k, 2] * fn[t, 2]) * d2
             if nN != 0.0:
                 nh = C[k, 0] * h[0] + C[k, 1] * h[1] + C[k, 2] * h[2]
                 b_num[p] += wt * (-nh / (2.0 * nN))
@@ -298,8 +342,9 @@ def face_and_vertex_curvatures(
             ne1 = C[k, 0] * E[k1, 0] + C[k, 1] * E[k1, 1] + C[k, 2] * E[k1, 2]
             ne2 = C[k, 0] * E[k2, 0] + C[k, 1] * E[k2, 1] + C[k, 2] * E[k2, 2]
             lb_num[p] += cot[t, k1] * ne1 - cot[t, k2] * ne2
-            c = vdir[t, 0] * e1[p, 0] + vdir[t, 1] * e1[p, 1] + vdir[t, 2] * e1[p, 2]
-            sn = vdir[t, 0] * e2[p, 0] + vdir[t, 1] * e2[p, 1] + vdir[t, 2] * e2[p, 2]
+            ax, ay, az, bx, by, bz = tangent_frame(C[k, 0], C[k, 1], C[k, 2])
+            c = vdir[t, 0] * ax + vdir[t, 1] * ay + vdir[t, 2] * az
+            sn = vdir[t, 0] * bx + vdir[t, 1] * by + vdir[t, 2] * bz
             dir_c[t, k] = c
             dir_s[t, k] = sn
             c2[p] += phi[t, k] * (c * c - sn * sn)
@@ -308,14 +353,14 @@ def face_and_vertex_curvatures(
 
 
 @njit(cache=True, error_model="numpy")
-def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2):
+def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2, vn):
     """Sign-coherent φ'-weighted sums of the face directions in each vertex frame (Eq. 22).
 
     ``dir_c``, ``dir_s`` (m, 3): components of v_t in the frame of each corner's
     vertex; ``c2``, ``s2`` (n,): the φ'-weighted doubled-angle sums. Reference:
     their half angle (sign-free). Pass 1 signs each v_t by the reference and
-    sums; pass 2 signs each v_t by that sum and sums again. Returns the 2-D
-    components ``(x, y)`` and the unit reference ``(rx, ry)``.
+    sums; pass 2 signs each v_t by that sum and sums again. Returns the unit
+    vertex directions (n, 3): ``v̂_p/|v̂_p|`` in 3-D, the reference where ``v̂_p = 0``.
     """
     m = F.shape[0]
     n = c2.shape[0]
@@ -353,7 +398,20 @@ def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2):
                 ny[p] += wt * s
         x = nx
         y = ny
-    return x, y, rx, ry
+    out = np.empty((n, 3))
+    for p in range(n):
+        length = math.sqrt(x[p] * x[p] + y[p] * y[p])
+        if length > 0.0:
+            a = x[p] / length
+            b = y[p] / length
+        else:
+            a = rx[p]
+            b = ry[p]
+        ax, ay, az, bx, by, bz = tangent_frame(vn[p, 0], vn[p, 1], vn[p, 2])
+        out[p, 0] = a * ax + b * bx
+        out[p, 1] = a * ay + b * by
+        out[p, 2] = a * az + b * bz
+    return out
 
 
 @njit(cache=True, error_model="numpy")

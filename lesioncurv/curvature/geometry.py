@@ -55,20 +55,14 @@ class MeshGeometry:
     """(n, 3) float64 vertex coordinates."""
     faces: np.ndarray
     """(m, 3) intp vertex indices, counter-clockwise seen from outside."""
-    face_cross: np.ndarray
-    """(m, 3) ``N_t = (b − a) × (c − a)`` (length ``2·A_t``), paper Eq. 2."""
     double_face_areas: np.ndarray
-    """(m,) ``|N_t| = 2·A_t``."""
-    face_areas: np.ndarray
-    """(m,) ``A_t``."""
+    """(m,) ``|N_t| = 2·A_t`` with ``N_t = (b − a) × (c − a)`` (paper Eq. 2)."""
     face_normals: np.ndarray
     """(m, 3) unit ``n_t``; zero on degenerate faces."""
     degenerate: np.ndarray
     """(m,) bool, True for degenerate faces."""
-    edge_lengths_squared: np.ndarray
-    """(m, 3) ``|E_k|²``, the squared length of the edge opposite corner k."""
     corner_dots: np.ndarray
-    """(m, 3) dot product of the two edges leaving each corner."""
+    """(m, 3) dot product of the two edges leaving each corner (``2A_t·cot φ_tp``)."""
     tip_angles: np.ndarray
     """(m, 3) tip angle ``φ_tp`` in [0, π] (paper Fig. 2)."""
     cotangents: np.ndarray
@@ -93,6 +87,16 @@ class MeshGeometry:
     """The vertex normal rule used."""
     normal_iterations: int
     """Refinements of the tip-angle normal applied (0 unless the rule is ``tip``)."""
+
+    @property
+    def face_areas(self) -> np.ndarray:
+        """(m,) ``A_t = |N_t|/2``."""
+        return 0.5 * self.double_face_areas
+
+    @property
+    def face_cross(self) -> np.ndarray:
+        """(m, 3) ``N_t = (b − a) × (c − a) = 2A_t·n_t`` (paper Eq. 2); zero if degenerate."""
+        return self.face_normals * self.double_face_areas[:, None]
 
     @property
     def n_vertices(self) -> int:
@@ -164,18 +168,6 @@ def scatter_to_vertices(faces: np.ndarray, values: np.ndarray, n_vertices: int) 
     return np.bincount(faces.reshape(-1), weights=values.reshape(-1), minlength=n_vertices)
 
 
-def _normalise_rows(vectors: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """Return ``vectors`` scaled to unit length; zero rows take ``fallback``'s row."""
-    length = np.sqrt(np.einsum("ij,ij->i", vectors, vectors))
-    zero = length == 0.0
-    if zero.any():
-        vectors = vectors.copy()
-        vectors[zero] = fallback[zero]
-        length[zero] = np.sqrt(np.einsum("ij,ij->i", vectors[zero], vectors[zero]))
-        length[length == 0.0] = 1.0  # vertices without any face: stay zero here
-    return vectors / length[:, None]
-
-
 def mesh_geometry(
     vertices: object,
     faces: object,
@@ -222,41 +214,44 @@ def mesh_geometry(
         raise ValueError(f"normal_iterations must be >= 0, got {normal_iterations}")
     v, f = validate_mesh(vertices, faces)
     rule = {"tip": _k.RULE_ANGLE, "angle": _k.RULE_ANGLE, "area": _k.RULE_AREA, "max": _k.RULE_MAX}
+    n = v.shape[0]
     (
-        face_cross,
         double_area,
-        sq,
         corner_dots,
-        tip,
         cot,
         face_normals,
         degenerate,
         vertex_areas,
-        tip_sums,
         mixed,
         normal_sum,
         fallback,
         has_face,
     ) = _k.face_basics(v, f, DEGENERATE_TOLERANCE, rule[normals])
-    vn = _normalise_rows(normal_sum, fallback)
+    # numpy's arctan2 is SIMD-vectorised (several times faster than a scalar loop)
+    tip = np.arctan2(double_area[:, None], corner_dots)
+    tip_sums, _, angle_normal_sum = _k.angle_sums(
+        f, tip, face_normals, degenerate, n, normals in ("tip", "angle")
+    )
+    if normals in ("tip", "angle"):
+        normal_sum = angle_normal_sum
+    vn = _k.normalise(normal_sum, fallback)
     iterations = int(normal_iterations) if normals == "tip" else 0
     for _ in range(iterations):
-        _, _, _, normal_sum = _k.projected_angles(
-            v, f, face_cross, corner_dots, tip, face_normals, degenerate, vn, True
+        phi_p = np.arctan2(
+            *_k.projected_angle_arguments(v, f, double_area, corner_dots, degenerate, vn)
         )
-        vn = _normalise_rows(normal_sum, fallback)
-    phi_p, phi_sums, valid_sums, _ = _k.projected_angles(
-        v, f, face_cross, corner_dots, tip, face_normals, degenerate, vn, False
+        _, _, normal_sum = _k.angle_sums(f, phi_p, face_normals, degenerate, n, True)
+        vn = _k.normalise(normal_sum, fallback)
+    phi_p = np.arctan2(
+        *_k.projected_angle_arguments(v, f, double_area, corner_dots, degenerate, vn)
     )
+    phi_sums, valid_sums, _ = _k.angle_sums(f, phi_p, face_normals, degenerate, n, False)
     return MeshGeometry(
         vertices=v,
         faces=f,
-        face_cross=face_cross,
         double_face_areas=double_area,
-        face_areas=0.5 * double_area,
         face_normals=face_normals,
         degenerate=degenerate,
-        edge_lengths_squared=sq,
         corner_dots=corner_dots,
         tip_angles=tip,
         cotangents=cot,

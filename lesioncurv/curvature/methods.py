@@ -37,12 +37,10 @@ def _run_kernel(geom: MeshGeometry, weighting: str) -> dict[str, np.ndarray]:
     umbrella) the plain tip angles stand in (docs/methods.md).
     """
     use_tip = (geom.valid_projected_tip_angle_sums <= 0.0) & geom.has_face
-    e1, e2 = _vertex_tangent_frames(geom.vertex_normals)
     (H, G, omega, vdir, w_sum, H_num, G_num, b_num, b_den, lb_num, dir_c, dir_s, c2, s2) = (
         _k.face_and_vertex_curvatures(
             geom.vertices,
             geom.faces,
-            geom.face_cross,
             geom.double_face_areas,
             geom.face_normals,
             geom.cotangents,
@@ -52,8 +50,6 @@ def _run_kernel(geom: MeshGeometry, weighting: str) -> dict[str, np.ndarray]:
             geom.vertex_normals,
             use_tip,
             weighting == "area",
-            e1,
-            e2,
         )
     )
     return {
@@ -71,27 +67,12 @@ def _run_kernel(geom: MeshGeometry, weighting: str) -> dict[str, np.ndarray]:
         "dir_s": dir_s,
         "c2": c2,
         "s2": s2,
-        "e1": e1,
-        "e2": e2,
     }
 
 
 def _divide(num: np.ndarray, den: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         return num / den
-
-
-def _vertex_tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return a deterministic orthonormal tangent frame ``(e1, e2)`` per vertex normal."""
-    helper = np.zeros_like(normals)
-    use_z = np.abs(normals[:, 2]) < 0.9
-    helper[use_z, 2] = 1.0
-    helper[~use_z, 0] = 1.0
-    e1 = np.cross(helper, normals)
-    length = np.sqrt(np.einsum("ij,ij->i", e1, e1))
-    e1 /= np.where(length > 0, length, 1.0)[:, None]
-    e2 = np.cross(normals, e1)
-    return e1, e2
 
 
 def _vertex_directions(geom: MeshGeometry, q: dict[str, np.ndarray]) -> np.ndarray:
@@ -103,7 +84,7 @@ def _vertex_directions(geom: MeshGeometry, q: dict[str, np.ndarray]) -> np.ndarr
     ``s_t = sign(v_t · v̂_p)`` (which never decreases ``|v̂_p|``; its fixed
     points are the local maxima of Eq. 22). See docs/methods.md.
     """
-    x, y, rx, ry = _k.vertex_directions(
+    return _k.vertex_directions(
         geom.faces,
         q["dir_c"],
         q["dir_s"],
@@ -111,12 +92,8 @@ def _vertex_directions(geom: MeshGeometry, q: dict[str, np.ndarray]) -> np.ndarr
         geom.degenerate,
         q["c2"],
         q["s2"],
+        geom.vertex_normals,
     )
-    length = np.hypot(x, y)
-    zero = length == 0.0
-    x = np.where(zero, rx, x / np.where(zero, 1.0, length))
-    y = np.where(zero, ry, y / np.where(zero, 1.0, length))
-    return x[:, None] * q["e1"] + y[:, None] * q["e2"]
 
 
 def _concentrated_mean(geom: MeshGeometry) -> np.ndarray:
