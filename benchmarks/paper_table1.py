@@ -50,13 +50,16 @@ PAPER_W = {
 Mesh = tuple[np.ndarray, np.ndarray, int]
 
 
-def dampening(vertices: np.ndarray, faces: np.ndarray, point: int) -> dict[str, float]:
+def dampening(
+    vertices: np.ndarray, faces: np.ndarray, point: int, *, normals: str = "tip"
+) -> dict[str, float]:
     """Return w of every method at ``point``, plus the references' raw values.
 
     Keys: the :data:`PAPER_W` method names (w; 1 for the references by
     definition) and ``LB value``, ``vertex kappa_G value`` (1/length).
+    ``normals`` is the vertex-normal rule (package default ``"tip"``).
     """
-    c = curvatures(vertices, faces)
+    c = curvatures(vertices, faces, normals=normals)
     lb = float(c["H_laplace_beltrami"][point])
     kv = float(kappa_gaussian(c["G_vertex"][point]))
 
@@ -95,14 +98,16 @@ CASES: dict[str, tuple[Callable[[str, float], Mesh], tuple[str, ...], tuple[floa
 }
 
 
-def measure() -> list[dict[str, object]]:
+def measure(*, normals: str = "tip") -> list[dict[str, object]]:
     """Return one record per (case, lattice, h) with w of every method."""
     records: list[dict[str, object]] = []
     for case, (build, kinds, heights) in CASES.items():
         for kind in kinds:
             for h in heights:
                 v, f, p = build(kind, h)
-                records.append({"case": case, "lattice": kind, "h": h, **dampening(v, f, p)})
+                records.append(
+                    {"case": case, "lattice": kind, "h": h, **dampening(v, f, p, normals=normals)}
+                )
     return records
 
 
@@ -195,9 +200,12 @@ def pike_figure(path: Path) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--figure", type=Path, default=None, help="also write the w(h) PNG")
+    parser.add_argument(
+        "--normals", default="tip", choices=("tip", "angle", "area", "max"), help="vertex normals"
+    )
     args = parser.parse_args()
-    records = measure()
-    print("## Table 1, dampening w (h ≤ 0.3, all lattices)\n")
+    records = measure(normals=args.normals)
+    print(f"## Table 1, dampening w (h ≤ 0.3, all lattices, normals={args.normals})\n")
     print(summary_table(records))
     print("\n## Every measurement\n")
     print(detail_table(records))
