@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lesioncurv.errors import ConfigError
+
 __all__ = ["run_phantom_command"]
 
 
@@ -26,16 +28,21 @@ def run_phantom_command(args: argparse.Namespace) -> list[Path]:
     from phantoms.bundled import write_bundled
     from phantoms.io import write_nifti
     from phantoms.render import render_mask
-    from phantoms.shapes import Ellipsoid, Sphere, Torus
+    from phantoms.shapes import Ellipsoid, Shape, Sphere, Torus
 
     if args.kind == "bundled":
         return write_bundled(args.output)
     if args.kind == "cohort":
-        from phantoms.cohort import write_cohort
+        from phantoms.cohort import CLASSES, write_cohort
 
-        kwargs = {} if args.classes is None else {"classes": tuple(args.classes)}
-        written = write_cohort(args.output, n_per_class=args.n_per_class, seed=args.seed, **kwargs)
-        return [Path(written)] if isinstance(written, str | Path) else list(written)
+        classes = CLASSES if args.classes is None else tuple(args.classes)
+        unknown = sorted(set(classes) - set(CLASSES))
+        if unknown:
+            raise ConfigError(f"unknown cohort classes {unknown}; choose from {list(CLASSES)}")
+        return [
+            write_cohort(args.output, n_per_class=args.n_per_class, seed=args.seed, classes=classes)
+        ]
+    shape: Shape
     if args.kind == "sphere":
         shape = Sphere(radius=args.radius)
     elif args.kind == "ellipsoid":
