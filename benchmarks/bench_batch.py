@@ -1,15 +1,18 @@
 """Benchmark: batch throughput with 1 and 2 local workers and a Dask LocalCluster (issue 4),
 and the peak memory of one 512 × 512 × 300 volume holding an organ-size label.
 
-Part (a) writes 200 small phantom cases (random ellipsoids of 8–20 mm semi-axes,
-96 × 96 × 40 voxels of 0.8 × 0.8 × 2 mm, NIfTI) and a PyRadiomics-style cases CSV, then runs
+Part (a) writes 200 small phantom cases (random ellipsoids of 8–24 mm semi-axes,
+128 × 128 × 48 voxels of 0.8 × 0.8 × 2 mm, NIfTI) and a PyRadiomics-style cases CSV, then runs
 :func:`lesioncurv.batch.run_batch` with the default configuration (every
 curvature method) and reports cases/s for ``jobs=1``, ``jobs=2`` and a
 ``distributed.LocalCluster`` of 2 single-threaded worker processes (its start-up
-is timed apart). Throughput counts everything a user waits for, worker start-up
-included. The runner's own cost per case is measured with a case function that
-does nothing (``--overhead``), and compared with calling ``extract`` in a plain
-loop in this process.
+is timed apart). "wall" throughput counts everything a user waits for, worker
+start-up (interpreter, imports, loading compiled kernels: about 1–2 s)
+included; "steady" is the rate between the first and the last finished case
+(from the log file's timestamps), which is what a long batch sees. The
+runner's own cost per case is measured with a case function that does nothing
+(``--overhead``), and compared with calling ``extract`` in a plain loop in
+this process.
 
 Part (b) writes one 512 × 512 × 300 mask (0.7 × 0.7 × 1.5 mm) holding a
 1-litre ellipsoid (about 1.4 million voxels, an organ) and runs it through
@@ -42,7 +45,7 @@ REPOSITORY = Path(__file__).resolve().parents[1]
 if str(REPOSITORY) not in sys.path:
     sys.path.insert(0, str(REPOSITORY))  # run from a checkout without installing
 
-SMALL_SHAPE = (96, 96, 40)
+SMALL_SHAPE = (128, 128, 48)
 SMALL_SPACING = (0.8, 0.8, 2.0)
 BIG_SHAPE = (512, 512, 300)
 BIG_SPACING = (0.7, 0.7, 1.5)
@@ -93,7 +96,7 @@ def write_small_cases(folder: Path, count: int, *, seed: int = 0) -> Path:
     extent = np.array(SMALL_SHAPE) * np.array(SMALL_SPACING)
     rows = [("Image", "Mask", "Label", "phantom")]
     for number in range(count):
-        semi_axes = generator.uniform(8.0, 20.0, size=3)
+        semi_axes = generator.uniform(8.0, 24.0, size=3)
         centre = extent / 2 + generator.uniform(-3, 3, size=3)
         labels = ellipsoid_mask(
             SMALL_SHAPE, SMALL_SPACING, semi_axes, random_rotation(generator), centre
@@ -112,15 +115,30 @@ def load() -> str:
     return f"load {os.getloadavg()[0]:.2f}"
 
 
-def timed_batch(cases, output: Path, **options) -> tuple[float, object]:
-    """Return (cases/s, summary) of one fresh batch run."""
+def finish_times(log_file: Path) -> list[float]:
+    """Return the times (s since the epoch) at which cases finished, from a batch log."""
+    from datetime import datetime
+
+    times = []
+    for line in log_file.read_text().splitlines():
+        if " ok: " in line:
+            stamp = datetime.strptime(line[:23], "%Y-%m-%d %H:%M:%S,%f")
+            times.append(stamp.timestamp())
+    return times
+
+
+def timed_batch(cases, output: Path, **options) -> tuple[float, float]:
+    """Return (wall cases/s, steady cases/s) of one fresh batch run."""
     from lesioncurv.batch import run_batch
 
-    for leftover in (output, Path(f"{output}.batch.json")):
+    log_file = Path(f"{output}.log")
+    for leftover in (output, Path(f"{output}.batch.json"), log_file):
         leftover.unlink(missing_ok=True)
-    summary = run_batch(cases, output, progress=False, resume=False, **options)
+    summary = run_batch(cases, output, progress=False, resume=False, log_file=log_file, **options)
     assert summary.failed == 0, f"{summary.failed} cases failed"
-    return len(cases) / summary.elapsed, summary
+    finished = finish_times(log_file)
+    steady = (len(finished) - 1) / (finished[-1] - finished[0])
+    return len(cases) / summary.elapsed, steady
 
 
 def throughput(folder: Path, count: int, *, with_dask: bool, overhead: bool) -> None:
@@ -134,28 +152,36 @@ def throughput(folder: Path, count: int, *, with_dask: bool, overhead: bool) -> 
         f"(a) {count} phantom cases {SMALL_SHAPE} written in {time.perf_counter() - started:.1f} s"
     )
 
+    extract(cases[0].mask)  # warm-up: imports, compiled kernels
+    sample = cases[: max(1, len(cases) // 4)]
     started = time.perf_counter()
-    for case in cases[:20]:
+    for case in sample:
         extract(case.mask, case_id=case.case_id)
-    in_process = 20 / (time.perf_counter() - started)
-    print(f"    extract() in a plain loop, this process:     {in_process:6.2f} cases/s ({load()})")
+    in_process = len(sample) / (time.perf_counter() - started)
+    print(
+        f"    extract() in a plain loop in this process, first {len(sample)} cases: "
+        f"{in_process:6.2f} cases/s ({load()})"
+    )
 
-    one, _ = timed_batch(cases, folder / "jobs1.csv", jobs=1)
-    print(f"    run_batch jobs=1:                            {one:6.2f} cases/s ({load()})")
-    two, _ = timed_batch(cases, folder / "jobs2.csv", jobs=2)
-    print(f"    run_batch jobs=2:                            {two:6.2f} cases/s ({load()})")
-    print(f"    speed-up 1 -> 2 workers:                     {two / one:6.2f}x (target >= 1.8x)")
+    one, one_steady = timed_batch(cases, folder / "jobs1.csv", jobs=1)
+    print(f"    run_batch jobs=1:  wall {one:6.2f} cases/s, steady {one_steady:6.2f} ({load()})")
+    two, two_steady = timed_batch(cases, folder / "jobs2.csv", jobs=2)
+    print(f"    run_batch jobs=2:  wall {two:6.2f} cases/s, steady {two_steady:6.2f} ({load()})")
+    print(
+        f"    speed-up 1 -> 2 workers: wall {two / one:.2f}x, "
+        f"steady {two_steady / one_steady:.2f}x (target >= 1.8x)"
+    )
 
     if overhead:
         import bench_batch  # this file as a module, so worker processes can import noop_case
 
         columns = ["case_id", "status", "error", "source", "label", "component", "elapsed_s"]
-        noop, _ = timed_batch(
+        noop, noop_steady = timed_batch(
             cases, folder / "noop.csv", jobs=1, case_function=bench_batch.noop_case, columns=columns
         )
         print(
-            f"    runner alone (no-op case, jobs=1):           {noop:6.1f} cases/s "
-            f"= {1000 / noop:.1f} ms per case incl. one worker start ({load()})"
+            f"    runner alone (no-op case, jobs=1): wall {noop:6.1f} cases/s, steady "
+            f"{noop_steady:6.1f} = {1000 / noop_steady:.1f} ms per case ({load()})"
         )
 
     if with_dask:
@@ -172,11 +198,14 @@ def throughput(folder: Path, count: int, *, with_dask: bool, overhead: bool) -> 
             print(
                 f"    Dask LocalCluster(2 workers) started in {time.perf_counter() - started:.1f} s"
             )
-            rate, _ = timed_batch(cases, folder / "dask.csv", scheduler=cluster.scheduler_address)
-            print(
-                f"    run_batch on the LocalCluster:               {rate:6.2f} cases/s ({load()})"
+            rate, steady = timed_batch(
+                cases, folder / "dask.csv", scheduler=cluster.scheduler_address
             )
-            print(f"    Dask / jobs=1:                               {rate / one:6.2f}x")
+            print(
+                f"    run_batch on the LocalCluster: wall {rate:6.2f} cases/s, "
+                f"steady {steady:6.2f} ({load()})"
+            )
+            print(f"    Dask / jobs=1: wall {rate / one:.2f}x, steady {steady / one_steady:.2f}x")
 
 
 BIG_CHILD = """

@@ -442,6 +442,22 @@ def _load_case_function(function: Callable[..., Any] | None) -> Callable[..., An
     return extract
 
 
+def _warm_up(config: Any) -> None:
+    """Run the default extractor once on a tiny cube, so that loading compiled (numba)
+    kernels is paid at worker start, not by the first case's time and timeout."""
+    try:
+        import numpy as np
+
+        from lesioncurv.read import Mask
+        from lesioncurv.rows import extract
+
+        labels = np.zeros((7, 7, 7), dtype=np.uint8)
+        labels[2:5, 2:5, 2:5] = 1
+        extract(Mask(labels, np.eye(4), "<worker warm-up>"), config=config)
+    except Exception as error:  # only an optimisation: the real cases will tell
+        print(f"lesioncurv batch worker: warm-up failed ({error!r})", file=sys.stderr)
+
+
 def _run_one(function: Callable[..., Any], config: Any, case: Case) -> CaseResult:
     """Return the result of calling the case function on one case, catching its failures."""
     from lesioncurv.errors import LesioncurvError
@@ -508,6 +524,8 @@ def serve() -> None:
         _write_frame(results, ("init-error", f"{type(error).__name__}: {error}"))
         return
     config = init["config"]
+    if init["case_function"] is None:
+        _warm_up(config)
     _write_frame(results, ("ready",))
     while True:
         message = _read_frame(requests)
