@@ -18,40 +18,53 @@ from lesioncurv._version import __version__
 from lesioncurv.config import load_config
 from lesioncurv.curvature import curvatures
 from lesioncurv.descriptors import (
-    curvature_descriptor_names,
+    SHAPE_FEATURES,
+    Column,
     curvature_descriptors,
+    describe_curvature_columns,
     mesh_surface_area,
     mesh_volume,
-    shape_feature_names,
     slice_axis_from_affine,
     surface_shape_features,
 )
 from lesioncurv.read import Mask, check_same_geometry, read_mask
 from lesioncurv.surface import Surface, surface_from_mask
 
-__all__ = ["IDENTITY_COLUMNS", "TIMING_COLUMNS", "extract", "row_columns"]
+__all__ = [
+    "IDENTITY_COLUMNS",
+    "TIMING_COLUMNS",
+    "describe_row_columns",
+    "extract",
+    "row_columns",
+]
 
-#: Columns that say which lesion a row describes and how it was computed.
-IDENTITY_COLUMNS: tuple[str, ...] = (
-    "case_id",
-    "status",
-    "error",
-    "warnings",
-    "source",
-    "image",
-    "label",
-    "component",
-    "lesioncurv_version",
-    "surfaces",
-    "normals",
-    "weighting",
-    "spacing_i",
-    "spacing_j",
-    "spacing_k",
-    "touches_border",
+_IDENTITY: tuple[Column, ...] = (
+    Column(
+        "case_id", "", "the case's name (batch: its case_id/ID column or row number + mask stem)"
+    ),
+    Column("status", "", "ok, or error (then `error` says why and the feature cells are empty)"),
+    Column("error", "", "exception type and message of a failed case; empty when ok"),
+    Column("warnings", "", "things to know about an ok row (e.g. lesion touches the border)"),
+    Column("source", "", "the mask file (or a description of an in-memory mask)"),
+    Column("image", "", "the image whose grid was checked against the mask, if given"),
+    Column("label", "", "mask label of the lesion"),
+    Column("component", "", "0: the whole label; k ≥ 1: k-th largest connected component"),
+    Column("lesioncurv_version", "", "version of lesioncurv that wrote the row"),
+    Column("surfaces", "", "name:mode of every surface the row describes, joined by +"),
+    Column("normals", "", "vertex-normal rule (tip, angle, area, max)"),
+    Column("weighting", "", "transfer weighting (paper: Eq. 10; area: φ'·A)"),
+    Column("spacing_i", "mm", "voxel size along the mask's first index axis"),
+    Column("spacing_j", "mm", "voxel size along the second index axis"),
+    Column("spacing_k", "mm", "voxel size along the third (slice) index axis"),
+    Column(
+        "touches_border", "", "True when the lesion touches the image border (may be truncated)"
+    ),
 )
+#: Columns that say which lesion a row describes and how it was computed.
+IDENTITY_COLUMNS: tuple[str, ...] = tuple(column.name for column in _IDENTITY)
+_TIMING = (Column("elapsed_s", "s", "seconds spent on this lesion (differs between runs)"),)
 #: Columns that differ between two runs of the same work.
-TIMING_COLUMNS: tuple[str, ...] = ("elapsed_s",)
+TIMING_COLUMNS: tuple[str, ...] = tuple(column.name for column in _TIMING)
 
 SHAPE_PREFIX = "shape_"
 SHAPE_MODE = "raw"  # IBSI's mesh recipe: marching cubes at 0.5 of the binary mask
@@ -68,13 +81,17 @@ def _descriptor_options(config: Mapping[str, Any]) -> dict[str, Any]:
     }
 
 
-def _surface_columns(name: str) -> list[str]:
+def _surface_columns(name: str, mode: str) -> list[Column]:
     # n_vertices is among the descriptor columns already.
-    return [f"{name}_n_faces", f"{name}_mesh_volume", f"{name}_surface_area"]
+    return [
+        Column(f"{name}_n_faces", "1", f"triangles of the {mode!r} surface"),
+        Column(f"{name}_mesh_volume", "mm³", f"signed volume enclosed by the {mode!r} surface"),
+        Column(f"{name}_surface_area", "mm²", f"area of the {mode!r} surface"),
+    ]
 
 
-def row_columns(config: Mapping[str, Any] | str | Path | None = None) -> list[str]:
-    """Return the ordered column names of the rows :func:`extract` gives for a configuration.
+def describe_row_columns(config: Mapping[str, Any] | str | Path | None = None) -> list[Column]:
+    """Return ``(name, unit, meaning)`` of every column :func:`extract` gives, in order.
 
     Identity columns, then ``elapsed_s``, then the IBSI shape features
     (``shape_*``, always from the ``raw`` surface, IBSI's recipe), then for
@@ -82,13 +99,22 @@ def row_columns(config: Mapping[str, Any] | str | Path | None = None) -> list[st
     prefixed by the surface's name (``raw_triangular_H_mean``, ...).
     """
     config = load_config(config)
-    columns = [*IDENTITY_COLUMNS, *TIMING_COLUMNS, *shape_feature_names(prefix=SHAPE_PREFIX)]
+    columns = [*_IDENTITY, *_TIMING]
+    columns += [
+        Column(f"{SHAPE_PREFIX}{feature.name}", feature.unit, feature.meaning)
+        for feature in SHAPE_FEATURES
+    ]
     options = _descriptor_options(config)
     for surface in config["surfaces"]:
         name = surface["name"]
-        columns += _surface_columns(name)
-        columns += curvature_descriptor_names(prefix=f"{name}_", **options)
+        columns += _surface_columns(name, surface["mode"])
+        columns += describe_curvature_columns(prefix=f"{name}_", **options)
     return columns
+
+
+def row_columns(config: Mapping[str, Any] | str | Path | None = None) -> list[str]:
+    """Return the ordered column names of the rows :func:`extract` gives for a configuration."""
+    return [column.name for column in describe_row_columns(config)]
 
 
 def _engine_methods(config: Mapping[str, Any]) -> list[str]:
@@ -161,10 +187,10 @@ def _lesion_row(
         if surface is None:
             # The surface mode lost this lesion (e.g. smoothing erased a tiny
             # one): its columns are NaN, and the row says why.
-            for column in _surface_columns(name) + curvature_descriptor_names(
+            for column in _surface_columns(name, "") + describe_curvature_columns(
                 prefix=f"{name}_", **options
             ):
-                row[column] = float("nan")
+                row[column.name] = float("nan")
             warnings.append(f"{name}: the surface mode gave no surface for this lesion")
             continue
         fields = curvatures(

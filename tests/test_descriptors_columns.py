@@ -19,7 +19,6 @@ from lesioncurv.descriptors import (
     shape_feature_names,
     shape_features,
 )
-from lesioncurv.descriptors.document import default_column_names, features_markdown
 from lesioncurv.errors import ConfigError, MeshError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,22 +65,6 @@ def test_keys_equal_names_in_order_for_several_configurations():
         assert list(row) == curvature_descriptor_names(**names_options), options
         assert len(set(row)) == len(row)
         assert all(isinstance(v, float) for v in row.values())
-
-
-def test_default_columns_match_committed_snapshot():
-    """Changing the table is deliberate: regenerate with
-    ``python -m lesioncurv.descriptors.document --write-expected-columns``."""
-    expected = (ROOT / "tests" / "data" / "expected_columns.txt").read_text().splitlines()
-    assert default_column_names() == expected
-    assert len(set(expected)) == len(expected)  # shape and curvature names never collide
-
-
-def test_features_doc_is_up_to_date():
-    """Regenerate with: python -m lesioncurv.descriptors.document."""
-    committed = (ROOT / "docs" / "features.md").read_text(encoding="utf-8")
-    assert committed == features_markdown()
-    for name in default_column_names():
-        assert f"`{name}`" in committed, name
 
 
 def test_every_column_has_unit_and_meaning():

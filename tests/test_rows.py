@@ -28,9 +28,23 @@ def test_rows_follow_row_columns_exactly():
 
 
 def test_default_header_is_stable():
-    """The header is a contract with users' analysis scripts: changing it is deliberate."""
+    """The header is a contract with users' analysis scripts: changing it is deliberate.
+
+    Regenerate with ``python -m lesioncurv.document --write-expected-columns``.
+    """
     expected = (DATA / "expected_row_columns.txt").read_text().split()
     assert row_columns() == expected
+    assert len(set(expected)) == len(expected)
+
+
+def test_features_doc_is_up_to_date_and_lists_every_column():
+    """Regenerate with: python -m lesioncurv.document."""
+    from lesioncurv.document import features_markdown
+
+    committed = (DATA.parent.parent / "docs" / "features.md").read_text(encoding="utf-8")
+    assert committed == features_markdown()
+    for name in row_columns():
+        assert f"`{name}`" in committed, name
 
 
 def test_ibsi_phantom_reference_values():

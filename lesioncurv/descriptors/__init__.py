@@ -10,7 +10,7 @@ Pure functions over arrays. The entry points the row builder calls per lesion:
   ordered column names for a configuration, without computing anything
   (:func:`describe_curvature_columns` adds units and meanings).
 
-``python -m lesioncurv.descriptors.document`` writes ``docs/features.md``.
+``python -m lesioncurv.document`` writes ``docs/features.md`` (the whole CSV row).
 """
 
 from lesioncurv.descriptors.classes import (
