@@ -105,6 +105,7 @@ def write_report(
     label: int | None = None,
     config: Mapping[str, Any] | str | Path | None = None,
     columns: Sequence[str] | None = None,
+    dpi: int = 100,
 ) -> Path:
     """Return the path of a report picture (or HTML page) written for a mask or a features CSV.
 
@@ -130,6 +131,9 @@ def write_report(
     columns : sequence of str, optional
         Descriptors to plot (CSV input); default
         :data:`lesioncurv.report.cohort.DEFAULT_COHORT_COLUMNS`.
+    dpi : int
+        Resolution of the picture: the lesion report is 14 × 12.5 inches, so
+        100 gives 1400 × 1250 pixels.
 
     Raises
     ------
@@ -151,11 +155,11 @@ def write_report(
         figure, title, tables = _lesion_page(input, label=label, config=config)
     output.parent.mkdir(parents=True, exist_ok=True)
     if suffix in (".html", ".htm"):
-        page = html_page(title=title, png=figure_png_bytes(figure), tables=tables)
+        page = html_page(title=title, png=figure_png_bytes(figure, dpi=dpi), tables=tables)
         output.write_text(page, encoding="utf-8")
     else:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
 
         FigureCanvasAgg(figure)
-        figure.savefig(output)
+        figure.savefig(output, dpi=dpi)
     return output

@@ -123,7 +123,8 @@ def read_cohort(path: str | Path, *, columns: Sequence[str] | None = None) -> Co
 
 
 def _group_order(groups: np.ndarray) -> list[str]:
-    return sorted({str(g) for g in groups})
+    # The order of first appearance: the CSV's own (usually meaningful) class order.
+    return list(dict.fromkeys(str(g) for g in groups))
 
 
 def cohort_summary(data: CohortData) -> list[dict[str, Any]]:

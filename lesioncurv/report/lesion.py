@@ -208,9 +208,9 @@ def _area_density(
 
 
 def _spectrum_axis(config_edges: list[float] | None) -> np.ndarray:
-    # The CSV's bins are coarse (0.5); the picture uses 4x finer bins on the same range.
+    # The CSV's bins (0.5 wide by default); the picture halves them on the same range.
     low, high = (config_edges[0], config_edges[-1]) if config_edges else (-5.0, 5.0)
-    return np.linspace(low, high, 4 * (len(config_edges) - 1 if config_edges else 20) + 1)
+    return np.linspace(low, high, 2 * (len(config_edges) - 1 if config_edges else 20) + 1)
 
 
 def _plot_spectra(
