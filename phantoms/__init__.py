@@ -10,7 +10,7 @@
 
 from phantoms.bundled import bundled_names, bundled_path, bundled_shape, render_bundled
 from phantoms.io import write_nifti, write_volume
-from phantoms.render import grid_affine, render_mask
+from phantoms.render import grid_affine, render_mask, render_on_grid
 from phantoms.shapes import (
     Ellipsoid,
     Jittered,
@@ -43,6 +43,7 @@ __all__ = [
     "random_rotation",
     "render_bundled",
     "render_mask",
+    "render_on_grid",
     "rotation_about",
     "spiculated",
     "write_nifti",

@@ -10,14 +10,14 @@ from lesioncurv.errors import MaskGeometryError
 from lesioncurv.read.mask import Mask
 from phantoms.shapes import Shape
 
-__all__ = ["grid_affine", "render_mask"]
+__all__ = ["grid_affine", "render_mask", "render_on_grid"]
 
 # Points evaluated per chunk: bounds memory (a union of 30 parts holds a few
 # arrays of this length per part) without Python loops over voxels.
 _CHUNK_POINTS = 1 << 19
 
 
-def _check_spacing(spacing: Sequence[float]) -> np.ndarray:
+def _check_spacing(spacing: Sequence[float] | np.ndarray) -> np.ndarray:
     values = np.asarray(spacing, dtype=np.float64).reshape(-1)
     if values.shape != (3,) or not np.all(np.isfinite(values)) or not np.all(values > 0):
         raise MaskGeometryError(f"<phantom>: spacing must be 3 positive finite mm, got {spacing!r}")
@@ -39,7 +39,7 @@ def _check_orientation(orientation: object) -> np.ndarray:
 def grid_affine(
     shape: Shape | Sequence[Shape],
     *,
-    spacing: Sequence[float],
+    spacing: Sequence[float] | np.ndarray,
     orientation: np.ndarray | None = None,
     offset: Sequence[float] = (0.0, 0.0, 0.0),
     margin: int = 2,
@@ -91,12 +91,13 @@ def _as_shapes(shape: Shape | Sequence[Shape]) -> list[Shape]:
 def render_mask(
     shape: Shape | Sequence[Shape],
     *,
-    spacing: Sequence[float],
+    spacing: Sequence[float] | np.ndarray,
     orientation: np.ndarray | None = None,
     offset: Sequence[float] = (0.0, 0.0, 0.0),
     margin: int = 2,
     label: int | Sequence[int] = 1,
     supersample: int = 1,
+    crop: bool = True,
     source: str | None = None,
 ) -> Mask:
     """Return a :class:`~lesioncurv.read.mask.Mask` of ``shape`` on a cropped voxel grid.
@@ -116,14 +117,20 @@ def render_mask(
         Sub-voxel shift, in voxels: the shape's centre lies at fractional
         index ``n + offset`` (``(0, 0, 0)``: on a voxel centre).
     margin : int
-        Minimum number of background voxels between the shape's bounding box
-        and each face of the grid (>= 1 keeps the mask off the border).
+        Background voxels between the mask and each face of the grid (>= 1
+        keeps the mask off the border). The grid is first laid out with this
+        margin around the shape's analytic bounding box, then (``crop=True``)
+        cut down to the occupied voxels plus ``margin``.
     label : int or sequence of int
         Value of inside voxels (background is 0); one per shape when several.
     supersample : int
         ``1``: a voxel is inside when its centre is (``F < 0``). ``s > 1``:
         when more than half of its s³ regularly spaced sub-points are
         (partial-volume majority).
+    crop : bool
+        Cut the grid to the occupied voxels plus ``margin`` (default). With
+        ``False`` the grid is the analytic box plus ``margin``, which for
+        unions and jittered shapes can be a few mm larger.
     source : str, optional
         Description stored in the mask (default names the shape type).
 
@@ -134,11 +141,7 @@ def render_mask(
         exact LPS affine ``world = affine @ (i, j, k, 1)``.
     """
     shapes = _as_shapes(shape)
-    values = [int(v) for v in np.atleast_1d(np.asarray(label)).reshape(-1)]
-    if len(values) == 1 and len(shapes) > 1:
-        values = values * len(shapes)
-    if len(values) != len(shapes) or min(values) <= 0:
-        raise ValueError(f"label must be one positive integer per shape, got {label!r}")
+    values = _labels_for(shapes, label)
     if int(supersample) < 1:
         raise ValueError(f"supersample must be >= 1, got {supersample!r}")
     extra = 0
@@ -152,6 +155,79 @@ def render_mask(
         if margin < 1 or not any(_touches_margin(m, margin) for m in inside):
             break
         extra = 2 * extra + max(4, margin)
+    if crop:
+        affine, size, inside = _crop(affine, inside, margin)
+    return _assemble(shapes, values, inside, affine, size, source)
+
+
+def _crop(
+    affine: np.ndarray, inside: list[np.ndarray], margin: int
+) -> tuple[np.ndarray, tuple[int, int, int], list[np.ndarray]]:
+    """Return the grid cut down to the occupied voxels plus ``margin`` on each side.
+
+    Cropping by whole voxels keeps the centre's fractional index (the offset).
+    """
+    occupied = np.logical_or.reduce(inside)
+    if not occupied.any():
+        shape = occupied.shape
+        return affine, (int(shape[0]), int(shape[1]), int(shape[2])), inside
+    low, high = [], []
+    for axis in range(3):
+        used = np.flatnonzero(occupied.any(axis=tuple(a for a in range(3) if a != axis)))
+        low.append(max(0, int(used[0]) - margin))
+        high.append(min(occupied.shape[axis], int(used[-1]) + margin + 1))
+    window = tuple(slice(lo, hi) for lo, hi in zip(low, high, strict=True))
+    cropped = affine.copy()
+    cropped[:3, 3] = affine[:3, 3] + affine[:3, :3] @ np.asarray(low, dtype=np.float64)
+    size = (high[0] - low[0], high[1] - low[1], high[2] - low[2])
+    return cropped, size, [region[window] for region in inside]
+
+
+def render_on_grid(
+    shape: Shape | Sequence[Shape],
+    *,
+    affine: np.ndarray,
+    grid_shape: Sequence[int],
+    label: int | Sequence[int] = 1,
+    supersample: int = 1,
+    source: str | None = None,
+) -> Mask:
+    """Return a :class:`~lesioncurv.read.mask.Mask` of ``shape`` on a given grid.
+
+    For comparing renderings on one grid (e.g. a noisy cohort mask and its
+    clean shape). ``affine`` is the (4, 4) LPS index-to-world map and
+    ``grid_shape`` the (I, J, K) size; no margin check, nothing is cropped.
+    Other parameters as in :func:`render_mask`.
+    """
+    shapes = _as_shapes(shape)
+    values = _labels_for(shapes, label)
+    if int(supersample) < 1:
+        raise ValueError(f"supersample must be >= 1, got {supersample!r}")
+    matrix = np.asarray(affine, dtype=np.float64)
+    if matrix.shape != (4, 4) or abs(np.linalg.det(matrix[:3, :3])) < 1e-12:
+        raise MaskGeometryError("<phantom>: affine must be a non-singular 4×4 matrix")
+    size = (int(grid_shape[0]), int(grid_shape[1]), int(grid_shape[2]))
+    inside = [_render_inside(s, matrix, size, int(supersample)) for s in shapes]
+    return _assemble(shapes, values, inside, matrix, size, source)
+
+
+def _labels_for(shapes: list[Shape], label: int | Sequence[int]) -> list[int]:
+    values = [int(v) for v in np.atleast_1d(np.asarray(label)).reshape(-1)]
+    if len(values) == 1 and len(shapes) > 1:
+        values = values * len(shapes)
+    if len(values) != len(shapes) or min(values) <= 0:
+        raise ValueError(f"label must be one positive integer per shape, got {label!r}")
+    return values
+
+
+def _assemble(
+    shapes: list[Shape],
+    values: list[int],
+    inside: list[np.ndarray],
+    affine: np.ndarray,
+    size: tuple[int, int, int],
+    source: str | None,
+) -> Mask:
     dtype = np.uint8 if max(values) <= 255 else np.int32
     labels = np.zeros(size, dtype=dtype)
     for value, region in zip(values, inside, strict=True):
@@ -171,23 +247,27 @@ def _render_inside(
 ) -> np.ndarray:
     sub = (np.arange(n_sub) + 0.5) / n_sub - 0.5
     sub_offsets = np.stack(np.meshgrid(sub, sub, sub, indexing="ij"), axis=-1).reshape(-1, 3)
+    step, origin = affine[:3, :3], affine[:3, 3]
     inside = np.zeros(size, dtype=bool)
     plane = size[1] * size[2]
     slabs = max(1, _CHUNK_POINTS // max(1, plane * len(sub_offsets)))
-    j, k = np.meshgrid(np.arange(size[1]), np.arange(size[2]), indexing="ij")
+    j = np.arange(size[1], dtype=np.float64)[None, :, None]
+    k = np.arange(size[2], dtype=np.float64)[None, None, :]
     for start in range(0, size[0], slabs):
-        i_values = np.arange(start, min(start + slabs, size[0]))
-        index = np.stack(
-            [
-                np.repeat(i_values, plane),
-                np.tile(j.ravel(), len(i_values)),
-                np.tile(k.ravel(), len(i_values)),
-            ],
-            axis=1,
-        ).astype(np.float64)
-        samples = (index[:, None, :] + sub_offsets[None, :, :]).reshape(-1, 3)
-        world = samples @ affine[:3, :3].T + affine[:3, 3]
-        hits = shape.inside(world).reshape(len(index), len(sub_offsets))
-        voxel_inside = hits[:, 0] if n_sub == 1 else hits.mean(axis=1) > 0.5
-        inside[i_values[0] : i_values[-1] + 1] = voxel_inside.reshape(len(i_values), *size[1:])
+        i = np.arange(start, min(start + slabs, size[0]), dtype=np.float64)[:, None, None]
+        votes = np.zeros((len(i), size[1], size[2]), dtype=np.int32)
+        for di, dj, dk in sub_offsets:
+            # world = origin + step @ (i, j, k): broadcast per axis (no (n, 3)
+            # matrix product, which BLAS makes slow for such thin matrices).
+            x, y, z = (
+                (
+                    origin[a]
+                    + step[a, 0] * (i + di)
+                    + step[a, 1] * (j + dj)
+                    + step[a, 2] * (k + dk)
+                ).ravel()
+                for a in range(3)
+            )
+            votes += (np.asarray(shape.field(x, y, z)) < 0).reshape(votes.shape)
+        inside[start : start + len(i)] = 2 * votes > len(sub_offsets) if n_sub > 1 else votes > 0
     return inside

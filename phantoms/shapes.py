@@ -89,13 +89,12 @@ class Shape(ABC):
     # Frames --------------------------------------------------------------------
     def _to_local(self, x: Scalar, y: Scalar, z: Scalar) -> Coordinates:
         r, c = self.rotation, self.centre
-        if not any(isinstance(u, Jet) for u in (x, y, z)):
-            local = (np.stack([x, y, z], axis=-1) - c) @ r  # type: ignore[list-item]
-            return local[..., 0], local[..., 1], local[..., 2]
         dx, dy, dz = x - c[0], y - c[1], z - c[2]
         if np.array_equal(r, np.eye(3)):
             return dx, dy, dz
         # local = rotationᵀ (p - centre): row a of rotationᵀ is column a.
+        # (Written out rather than as a matrix product: the same code serves
+        # jets, and for (n, 3) @ (3, 3) BLAS is slower than nine axpys.)
         lx, ly, lz = (r[0, a] * dx + r[1, a] * dy + r[2, a] * dz for a in range(3))
         return lx, ly, lz
 
@@ -363,13 +362,16 @@ class Jittered(Shape):
         return values.reshape(np.shape(np.asarray(x)))
 
     def _local_bounds(self, level: float) -> tuple[np.ndarray, np.ndarray]:
-        return self.base.bounds(level=level + self.max_displacement)
+        return self.bounds(level=level)
 
     def bounds(self, *, level: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """Return (low, high) of a world box containing ``F < level`` (the base's
-        box widened by ``max_displacement``: the jitter moves the base surface
-        by at most that much)."""
-        return self.base.bounds(level=level + self.max_displacement)
+        """Return (low, high) of a world box containing ``F < level``: the base's
+        box widened by 1.5 × ``max_displacement`` mm (the jitter moves the base
+        surface along its normal by at most about that much; widening the
+        base's *level* instead would balloon along compressed needle fields)."""
+        low, high = self.base.bounds(level=level)
+        grow = 1.5 * self.max_displacement
+        return low - grow, high + grow
 
     @classmethod
     def random(

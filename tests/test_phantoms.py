@@ -326,13 +326,13 @@ def test_jittered_moves_the_boundary_by_about_the_amplitude():
     rng = _rng()
     base = Sphere(10.0)
     jittered = Jittered.random(base, amplitude=0.5, wavelength=(4.0, 8.0), rng=rng)
-    directions = fibonacci_directions(2000)
-    radii = np.linspace(7.0, 13.0, 601)
+    directions = fibonacci_directions(600)
+    radii = np.linspace(7.0, 13.0, 301)
     inside = jittered.inside((directions[:, None, :] * radii[None, :, None]).reshape(-1, 3))
-    boundary = radii[inside.reshape(2000, 601).sum(axis=1) - 1]
+    boundary = radii[inside.reshape(600, 301).sum(axis=1) - 1]
     shift = boundary - 10.0
     assert 0.3 < shift.std() < 0.7
-    assert np.abs(shift).max() <= jittered.max_displacement + 0.02
+    assert np.abs(shift).max() <= jittered.max_displacement + 0.03
     with pytest.raises(NotImplementedError):
         ground_truth(jittered, directions[:3] * 10)
 

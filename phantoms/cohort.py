@@ -1,0 +1,552 @@
+"""A synthetic lesion cohort for classification studies: smooth, lobulated and spiculated.
+
+The classes differ in their *margins* only. Every lesion's body comes from one
+shared distribution (size, elongation, broad lobes), and the non-spicule part
+of every lesion is scaled to the drawn volume, so global shape (volume,
+sphericity, elongation) separates the classes poorly, while curvature of the
+margin should not:
+
+- ``smooth``: the body alone;
+- ``lobulated``: the body plus 5–10 small lobules (radius 0.18–0.3 R) blended
+  with sub-millimetre fillets, so the margin has bumps and notches;
+- ``spiculated``: the body plus 4–10 needle spicules (visible length 2.5–7 mm,
+  base width 1–2.5 mm) on the body normals, which add a few % volume.
+
+Each case is then posed at random (uniform rotation), rendered on a clinical
+anisotropic grid (in-plane 0.45–0.8 mm, slices 2–5 mm, random sub-voxel
+offset), with segmentation noise: the boundary moved along its normal by a
+smooth random field (RMS 0.3–0.6 in-plane voxel, wavelengths 4–10 mm), the
+largest connected component kept, and one slice added or removed at either
+end of the lesion with probability 1/4 each. A synthetic image (tissue, lesion
+contrast, blur, Gaussian noise) on the same grid accompanies every mask.
+
+All draws come from ``numpy.random.default_rng([seed, 1 + class_index,
+case_number])``, so a case depends only on the seed, its class and its number
+(not on the other cases or on ``n_per_class``). With ``CohortConfig(paired=True)``
+the body, pose and grid come from ``default_rng([seed, case_number])`` instead,
+so case n of every class has the same body (matched design; cross-validate
+grouped by case number then, or twins in other folds bias shape-only
+classifiers below 0.5). Every distribution is a field of :class:`CohortConfig`.
+
+Measured (seed 0, 40 smooth + 40 spiculated, IBSI-like shape features from the
+masks — log volume, sphericity from the marching-cubes area, two PCA
+elongations, area/volume — standardised logistic regression, 10×5-fold CV):
+ROC AUC 0.71 ± 0.11 (sphericity alone 0.67, elongation 0.62, volume 0.55);
+smooth vs lobulated 0.69 ± 0.11, mostly chance differences in volume at n = 40.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+from lesioncurv.read.mask import Mask
+from phantoms.io import write_nifti, write_volume
+from phantoms.render import render_mask
+from phantoms.shapes import (
+    Ellipsoid,
+    Jittered,
+    Shape,
+    SmoothUnion,
+    Sphere,
+    random_rotation,
+    spicule_needles,
+)
+
+__all__ = [
+    "CLASSES",
+    "CohortCase",
+    "CohortConfig",
+    "cohort_cases",
+    "draw_lesion",
+    "generate_case",
+    "write_cohort",
+]
+
+CLASSES: tuple[str, ...] = ("smooth", "lobulated", "spiculated")
+"""Lesion classes, in the order of their ``class_index``."""
+
+
+@dataclass(frozen=True)
+class CohortConfig:
+    """Distributions of the cohort's parameters (ranges are uniform unless noted).
+
+    Lengths are in mm; ``*_rel`` lengths are in units of the body's
+    equivalent-sphere radius R (before the volume scaling, which is exact for
+    the non-spicule part).
+    """
+
+    # Body, shared by every class.
+    radius: tuple[float, float] = (6.0, 14.0)  # R = (3V/4π)^(1/3), log-uniform
+    axis_ratio: tuple[float, float] = (0.5, 1.0)  # b/a and c/b, each
+    broad_lobes: tuple[int, int] = (0, 4)  # count, inclusive
+    broad_lobe_radius_rel: tuple[float, float] = (0.45, 0.7)
+    broad_lobe_protrusion: tuple[float, float] = (0.2, 0.5)  # fraction of lobe radius
+    body_blend_rel: tuple[float, float] = (0.1, 0.2)
+    # Lobulated margin.
+    lobules: tuple[int, int] = (5, 10)
+    lobule_radius_rel: tuple[float, float] = (0.18, 0.3)
+    lobule_protrusion: tuple[float, float] = (0.5, 0.8)
+    lobule_blend_rel: tuple[float, float] = (0.03, 0.06)
+    # Spiculated margin.
+    spicules: tuple[int, int] = (4, 10)
+    spicule_length: tuple[float, float] = (2.5, 7.0)
+    spicule_width: tuple[float, float] = (1.0, 2.5)
+    spicule_blend: tuple[float, float] = (0.3, 0.5)
+    # Grid.
+    in_plane_spacing: tuple[float, float] = (0.45, 0.8)
+    slice_spacing: tuple[float, float] = (2.0, 5.0)
+    # Segmentation noise.
+    jitter_rms_voxels: tuple[float, float] = (0.3, 0.6)  # RMS shift / in-plane spacing
+    jitter_wavelength: tuple[float, float] = (4.0, 10.0)
+    jitter_waves: int = 12
+    end_slice_probability: float = 0.25  # each of: remove / add, at each end
+    # Synthetic image (arbitrary units, int16).
+    background: tuple[float, float] = (30.0, 60.0)
+    contrast: tuple[float, float] = (40.0, 100.0)
+    image_noise: tuple[float, float] = (5.0, 15.0)
+    image_blur_voxels: float = 0.6  # Gaussian sigma in-plane, in voxels
+    # Matched bodies: case n of every class shares body, pose and grid
+    # (see the module notes before using it with cross-validation).
+    paired: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class CohortCase:
+    """One generated case: its mask, synthetic image and the parameters drawn."""
+
+    case_id: str
+    case_class: str
+    mask: Mask
+    image: np.ndarray
+    shape: Shape
+    params: dict[str, float | int | str]
+    arrays: dict[str, list[list[float]]] = field(default_factory=dict)
+
+
+def _log_uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
+    return float(np.exp(rng.uniform(np.log(bounds[0]), np.log(bounds[1]))))
+
+
+def _uniform(rng: np.random.Generator, bounds: tuple[float, float], size: int | None = None):
+    return rng.uniform(bounds[0], bounds[1], size=size)
+
+
+def _integers(rng: np.random.Generator, bounds: tuple[int, int]) -> int:
+    return int(rng.integers(bounds[0], bounds[1] + 1))
+
+
+def _directions(rng: np.random.Generator, n: int) -> np.ndarray:
+    vectors = rng.normal(size=(n, 3))
+    return vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
+
+
+def _surface_points(axes: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    return directions / np.sqrt(np.sum((directions / axes) ** 2, axis=1))[:, None]
+
+
+def _lobes(
+    axes: np.ndarray, directions: np.ndarray, radii: np.ndarray, protrusion: np.ndarray
+) -> list[Shape]:
+    surface = _surface_points(axes, directions)
+    normals = surface / axes**2
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    centres = surface + normals * ((protrusion - 1.0) * radii)[:, None]
+    return [Sphere(float(r), centre=c) for r, c in zip(radii, centres, strict=True)]
+
+
+def _volume(shape: Shape, cells_per_radius: float = 14.0, radius: float = 1.0) -> float:
+    """Return the volume of ``shape`` by counting grid points inside (mm³)."""
+    low, high = shape.bounds()
+    step = radius / cells_per_radius
+    axes = [np.arange(low[a] + 0.5 * step, high[a], step) for a in range(3)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    return float(shape.inside(grid).sum()) * step**3
+
+
+def _body(rel: dict[str, np.ndarray], scale: float, body_blend: float) -> SmoothUnion:
+    """Return the body (ellipsoid + broad lobes) at ``scale`` mm per unit of R."""
+    axes = rel["axes"] * scale
+    parts: list[Shape] = [Ellipsoid((float(axes[0]), float(axes[1]), float(axes[2])))]
+    if rel["broad_lobe_radii"].size:
+        parts += _lobes(
+            axes,
+            rel["broad_lobe_directions"],
+            rel["broad_lobe_radii"] * scale,
+            rel["broad_lobe_protrusion"],
+        )
+    return SmoothUnion(parts=tuple(parts), blend=body_blend * scale)
+
+
+def _body_and_lobules(
+    rel: dict[str, np.ndarray], scale: float, body_blend: float, lobule_blend: float
+) -> SmoothUnion:
+    """Return the non-spicule part: the body, with lobules blended on when present."""
+    body = _body(rel, scale, body_blend)
+    if not rel["lobule_radii"].size:
+        return body
+    lobules = _lobes(
+        rel["axes"] * scale,
+        rel["lobule_directions"],
+        rel["lobule_radii"] * scale,
+        rel["lobule_protrusion"],
+    )
+    return SmoothUnion(parts=(body, *lobules), blend=lobule_blend * scale)
+
+
+def draw_lesion(
+    case_class: str,
+    rng: np.random.Generator,
+    *,
+    margin_rng: np.random.Generator | None = None,
+    config: CohortConfig | None = None,
+) -> tuple[SmoothUnion, dict[str, float | int | str], dict[str, list[list[float]]]]:
+    """Return an analytic lesion of ``case_class`` at the origin, its scalar and array parameters.
+
+    The body (ellipsoid + broad lobes, and the lobules of a lobulated lesion)
+    is built in units of R, its volume measured and the whole non-spicule part
+    scaled so its volume is exactly 4/3·π·R³ (R drawn log-uniform); spicules
+    are then added in absolute mm. The lesion is posed with a uniform random
+    rotation about the origin. The body and the rotation are drawn from
+    ``rng``, the margin (lobules, spicules) from ``margin_rng`` (default:
+    ``rng``, after the body), so the body distribution is the same for every
+    class.
+    """
+    cfg = config or CohortConfig()
+    if case_class not in CLASSES:
+        raise ValueError(f"unknown lesion class {case_class!r}; choose from {CLASSES}")
+    # Body (same draws for every class).
+    radius = _log_uniform(rng, cfg.radius)
+    ratio_ba, ratio_cb = (float(v) for v in _uniform(rng, cfg.axis_ratio, 2))
+    axes_rel = np.array([1.0, ratio_ba, ratio_ba * ratio_cb])
+    axes_rel /= np.cbrt(np.prod(axes_rel))  # unit-volume-sphere equivalent ellipsoid
+    n_broad = _integers(rng, cfg.broad_lobes)
+    rel: dict[str, np.ndarray] = {
+        "axes": axes_rel,
+        "broad_lobe_directions": _directions(rng, n_broad),
+        "broad_lobe_radii": _uniform(rng, cfg.broad_lobe_radius_rel, n_broad),
+        "broad_lobe_protrusion": _uniform(rng, cfg.broad_lobe_protrusion, n_broad),
+    }
+    body_blend_rel = float(_uniform(rng, cfg.body_blend_rel))
+    rotation = random_rotation(rng)
+    # Margin.
+    margin_draws = rng if margin_rng is None else margin_rng
+    n_lobules = _integers(margin_draws, cfg.lobules) if case_class == "lobulated" else 0
+    rel["lobule_directions"] = _directions(margin_draws, n_lobules)
+    rel["lobule_radii"] = _uniform(margin_draws, cfg.lobule_radius_rel, n_lobules)
+    rel["lobule_protrusion"] = _uniform(margin_draws, cfg.lobule_protrusion, n_lobules)
+    lobule_blend_rel = float(_uniform(margin_draws, cfg.lobule_blend_rel)) if n_lobules else 0.0
+    n_spicules = _integers(margin_draws, cfg.spicules) if case_class == "spiculated" else 0
+    spicule_directions = _directions(margin_draws, n_spicules)
+    spicule_lengths = _uniform(margin_draws, cfg.spicule_length, n_spicules)
+    spicule_widths = _uniform(margin_draws, cfg.spicule_width, n_spicules)
+    spicule_blend = float(_uniform(margin_draws, cfg.spicule_blend)) if n_spicules else 0.0
+
+    unit = _body_and_lobules(rel, 1.0, body_blend_rel, lobule_blend_rel)
+    scale = radius * np.cbrt((4.0 / 3.0 * np.pi) / _volume(unit))
+    core = _body_and_lobules(rel, scale, body_blend_rel, lobule_blend_rel)
+    if n_spicules:
+        needles = spicule_needles(
+            rel["axes"] * scale, spicule_directions, spicule_lengths, spicule_widths
+        )
+        lesion = SmoothUnion(parts=(core, *needles), blend=spicule_blend, rotation=rotation)
+    else:
+        lesion = SmoothUnion(parts=core.parts, blend=core.blend, rotation=rotation)
+    quaternion = _quaternion(rotation)
+    params: dict[str, float | int | str] = {
+        "radius_mm": radius,
+        "semi_axis_a_mm": float(rel["axes"][0] * scale),
+        "semi_axis_b_mm": float(rel["axes"][1] * scale),
+        "semi_axis_c_mm": float(rel["axes"][2] * scale),
+        "axis_ratio_ba": ratio_ba,
+        "axis_ratio_cb": ratio_cb,
+        "n_broad_lobes": n_broad,
+        "n_lobules": n_lobules,
+        "n_spicules": n_spicules,
+        "spicule_length_mean_mm": float(spicule_lengths.mean()) if n_spicules else 0.0,
+        "spicule_width_mean_mm": float(spicule_widths.mean()) if n_spicules else 0.0,
+        "body_blend_mm": body_blend_rel * scale,
+        "lobule_blend_mm": lobule_blend_rel * scale,
+        "spicule_blend_mm": spicule_blend,
+        "rotation_w": quaternion[0],
+        "rotation_x": quaternion[1],
+        "rotation_y": quaternion[2],
+        "rotation_z": quaternion[3],
+    }
+    arrays = {
+        "rotation": rotation.tolist(),
+        "semi_axes_mm": [list(map(float, rel["axes"] * scale))],
+        "broad_lobe_directions": rel["broad_lobe_directions"].tolist(),
+        "broad_lobe_radii_mm": [list(map(float, rel["broad_lobe_radii"] * scale))],
+        "lobule_directions": rel["lobule_directions"].tolist(),
+        "lobule_radii_mm": [list(map(float, rel["lobule_radii"] * scale))],
+        "spicule_directions": spicule_directions.tolist(),
+        "spicule_lengths_mm": [list(map(float, spicule_lengths))],
+        "spicule_widths_mm": [list(map(float, spicule_widths))],
+    }
+    return lesion, params, arrays
+
+
+def _quaternion(rotation: np.ndarray) -> list[float]:
+    """Return the unit quaternion (w, x, y, z), w >= 0, of a rotation matrix."""
+    m = rotation
+    w = np.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
+    x = np.copysign(np.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2, m[2, 1] - m[1, 2])
+    y = np.copysign(np.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2, m[0, 2] - m[2, 0])
+    z = np.copysign(np.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2, m[1, 0] - m[0, 1])
+    return [float(w), float(x), float(y), float(z)]
+
+
+def _largest_component(inside: np.ndarray) -> np.ndarray:
+    labelled, count = ndimage.label(inside, structure=np.ones((3, 3, 3), dtype=bool))
+    if count <= 1:
+        return inside
+    sizes = np.bincount(labelled.ravel())[1:]
+    return labelled == (int(np.argmax(sizes)) + 1)
+
+
+def _change_end_slices(
+    inside: np.ndarray, changes: tuple[int, int]
+) -> tuple[np.ndarray, tuple[int, int]]:
+    """Return the mask with a slice removed (-1) or added (+1) at the low/high k end."""
+    result = inside.copy()
+    applied = [0, 0]
+    for end, change in enumerate(changes):
+        occupied = np.flatnonzero(result.any(axis=(0, 1)))
+        # Never remove from lesions of under 5 slices: one slice would be a
+        # fifth of them or more.
+        if change == 0 or (change < 0 and occupied.size < 5) or occupied.size < 2:
+            continue
+        k = int(occupied[0] if end == 0 else occupied[-1])
+        if change < 0:
+            result[:, :, k] = False
+        else:
+            target = k - 1 if end == 0 else k + 1
+            if not 0 <= target < result.shape[2]:
+                continue
+            # A contour copied onto the next slice, drawn slightly smaller.
+            eroded = ndimage.binary_erosion(result[:, :, k])
+            result[:, :, target] = eroded if eroded.any() else result[:, :, k]
+        applied[end] = change
+    return result, (applied[0], applied[1])
+
+
+def _synthetic_image(
+    inside: np.ndarray, spacing: np.ndarray, rng: np.random.Generator, cfg: CohortConfig
+) -> tuple[np.ndarray, dict[str, float]]:
+    background = float(_uniform(rng, cfg.background))
+    contrast = float(_uniform(rng, cfg.contrast))
+    noise = float(_uniform(rng, cfg.image_noise))
+    sigma_mm = cfg.image_blur_voxels * spacing[0]
+    blurred = ndimage.gaussian_filter(inside.astype(np.float64), sigma=sigma_mm / spacing)
+    values = background + contrast * blurred + rng.normal(0.0, noise, size=inside.shape)
+    image = np.clip(np.rint(values), -32768, 32767).astype(np.int16)
+    return image, {
+        "image_background": background,
+        "image_contrast": contrast,
+        "image_noise_sd": noise,
+    }
+
+
+def generate_case(
+    case_class: str,
+    number: int,
+    *,
+    seed: int = 0,
+    config: CohortConfig | None = None,
+) -> CohortCase:
+    """Return case ``number`` of ``case_class`` for ``seed``: mask, image, shape, parameters.
+
+    Parameters
+    ----------
+    case_class : {"smooth", "lobulated", "spiculated"}
+        Lesion class.
+    number : int
+        Case number within its class (0, 1, ...).
+    seed : int
+        Cohort seed; the case's random stream is ``default_rng([seed,
+        class_index, number])``.
+    config : CohortConfig, optional
+        Parameter distributions (default :class:`CohortConfig()`).
+
+    Returns
+    -------
+    CohortCase
+        ``mask`` (label 1, LPS affine, cropped grid), ``image`` (int16, same
+        grid), ``shape`` (the noise-free analytic lesion, world mm: ground
+        truth for curvature), ``params`` (scalars, as in ``cases.csv``) and
+        ``arrays`` (directions, radii, rotation: everything needed to rebuild
+        the shape).
+    """
+    cfg = config or CohortConfig()
+    class_index = CLASSES.index(case_class) if case_class in CLASSES else -1
+    if class_index < 0:
+        raise ValueError(f"unknown lesion class {case_class!r}; choose from {CLASSES}")
+    rng = np.random.default_rng([int(seed), 1 + class_index, int(number)])
+    shared = np.random.default_rng([int(seed), int(number)]) if cfg.paired else rng
+    lesion, params, arrays = draw_lesion(case_class, shared, margin_rng=rng, config=cfg)
+    in_plane = round(float(_uniform(shared, cfg.in_plane_spacing)), 4)
+    slice_thickness = round(float(_uniform(shared, cfg.slice_spacing)), 3)
+    spacing = np.array([in_plane, in_plane, slice_thickness])
+    offset = _uniform(shared, (0.0, 1.0), 3)
+    jitter_rms = float(_uniform(rng, cfg.jitter_rms_voxels)) * in_plane
+    jittered = Jittered.random(
+        lesion,
+        amplitude=jitter_rms,
+        wavelength=cfg.jitter_wavelength,
+        n_waves=cfg.jitter_waves,
+        rng=rng,
+    )
+    p = cfg.end_slice_probability
+    changes = rng.choice([-1, 0, 1], size=2, p=[p, 1 - 2 * p, p])
+    case_id = f"{case_class}_{int(number):03d}"
+    rendered = render_mask(jittered, spacing=spacing, offset=offset, margin=3)
+    inside = _largest_component(rendered.labels > 0)
+    inside, applied = _change_end_slices(inside, (int(changes[0]), int(changes[1])))
+    image, image_params = _synthetic_image(inside, spacing, rng, cfg)
+    mask = Mask(
+        labels=inside.astype(np.uint8), affine=rendered.affine, source=f"<cohort {case_id}>"
+    )
+    params.update(
+        {
+            "spacing_x_mm": in_plane,
+            "spacing_y_mm": in_plane,
+            "spacing_z_mm": slice_thickness,
+            "offset_i": float(offset[0]),
+            "offset_j": float(offset[1]),
+            "offset_k": float(offset[2]),
+            "jitter_rms_mm": jitter_rms,
+            "end_slice_low": applied[0],
+            "end_slice_high": applied[1],
+            "voxels": int(inside.sum()),
+            "mask_volume_mm3": float(inside.sum() * rendered.voxel_volume),
+            **image_params,
+        }
+    )
+    return CohortCase(
+        case_id=case_id,
+        case_class=case_class,
+        mask=mask,
+        image=image,
+        shape=lesion,
+        params=params,
+        arrays=arrays,
+    )
+
+
+def cohort_cases(
+    *,
+    n_per_class: int,
+    classes: Sequence[str] = CLASSES,
+    seed: int = 0,
+    config: CohortConfig | None = None,
+) -> Iterator[CohortCase]:
+    """Return an iterator over the cohort's cases, class by class (see :func:`generate_case`)."""
+    unknown = [c for c in classes if c not in CLASSES]
+    if unknown:
+        raise ValueError(f"unknown lesion class {unknown[0]!r}; choose from {CLASSES}")
+    return (
+        generate_case(case_class, number, seed=seed, config=config)
+        for case_class in classes
+        for number in range(int(n_per_class))
+    )
+
+
+def write_cohort(
+    out_dir: str | os.PathLike[str],
+    *,
+    n_per_class: int = 20,
+    classes: Sequence[str] = CLASSES,
+    seed: int = 0,
+    config: CohortConfig | None = None,
+    images: bool = True,
+) -> Path:
+    """Return the path of ``cases.csv`` after writing a cohort of masks and images to ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : str or PathLike
+        Output folder (created). Writes ``masks/<case_id>_mask.nii.gz``,
+        ``images/<case_id>_image.nii.gz``, ``params/<case_id>.json`` (every
+        drawn parameter, arrays included), ``cohort.json`` (seed, classes,
+        configuration) and ``cases.csv``.
+    n_per_class : int
+        Cases per class.
+    classes : sequence of str
+        Subset of :data:`CLASSES`, e.g. ``("smooth", "spiculated")``.
+    seed : int
+        Cohort seed; the same seed writes the same files.
+    config : CohortConfig, optional
+        Parameter distributions.
+    images : bool
+        Also write the synthetic images (else the ``Image`` column is empty).
+
+    Returns
+    -------
+    Path
+        ``cases.csv``: PyRadiomics-style columns ``Image``, ``Mask`` (paths
+        relative to the CSV's folder), ``Label`` (1), then ``class``,
+        ``class_index`` (position in ``classes``), ``case_id`` and the drawn
+        parameters (see :func:`generate_case`).
+    """
+    cfg = config or CohortConfig()
+    folder = Path(out_dir)
+    folder.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, object]] = []
+    for case in cohort_cases(n_per_class=n_per_class, classes=classes, seed=seed, config=cfg):
+        mask_rel = Path("masks") / f"{case.case_id}_mask.nii.gz"
+        write_nifti(case.mask, folder / mask_rel)
+        image_rel = ""
+        if images:
+            image_rel = str(Path("images") / f"{case.case_id}_image.nii.gz")
+            write_volume(case.image, case.mask.affine, folder / image_rel)
+        params_path = folder / "params" / f"{case.case_id}.json"
+        params_path.parent.mkdir(parents=True, exist_ok=True)
+        params_path.write_text(
+            json.dumps(
+                {"case_id": case.case_id, "class": case.case_class, **case.params, **case.arrays},
+                indent=1,
+            )
+            + "\n"
+        )
+        rows.append(
+            {
+                "Image": image_rel,
+                "Mask": str(mask_rel),
+                "Label": 1,
+                "class": case.case_class,
+                "class_index": list(classes).index(case.case_class),
+                "case_id": case.case_id,
+                **case.params,
+            }
+        )
+    (folder / "cohort.json").write_text(
+        json.dumps(
+            {
+                "seed": int(seed),
+                "n_per_class": int(n_per_class),
+                "classes": list(classes),
+                "config": asdict(cfg),
+            },
+            indent=1,
+        )
+        + "\n"
+    )
+    csv_path = folder / "cases.csv"
+    with csv_path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]) if rows else ["Image", "Mask"])
+        writer.writeheader()
+        writer.writerows(rows)
+    return csv_path
+
+
+# Keep dataclasses.replace importable for callers tuning a config:
+# ``write_cohort(..., config=replace(CohortConfig(), spicules=(10, 20)))``.
+_ = replace
