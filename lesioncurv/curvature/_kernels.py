@@ -37,8 +37,8 @@ def _corner_edges(V, F, t, E):
 @njit(cache=True, error_model="numpy")
 def face_basics(V, F, tol, rule):
     """Per-face areas, corner dot products, cotangents, unit normals, degeneracy;
-    per-vertex A_p/3, mixed Voronoi areas, a fallback normal and (``"area"``,
-    ``"max"`` rules) the vertex-normal sums. Tip angles are ``atan2(2A_t, dots)``,
+    per-vertex A_p/3, mixed Voronoi areas and (``"area"``, ``"max"`` rules) the
+    vertex-normal sums. Tip angles are ``atan2(2A_t, dots)``,
     evaluated afterwards by numpy's SIMD ``arctan2``."""
     m = F.shape[0]
     n = V.shape[0]
@@ -52,8 +52,6 @@ def face_basics(V, F, tol, rule):
     vertex_area = np.zeros(n)
     mixed = np.zeros(n)
     normal_sum = np.zeros((n, 3))
-    fallback = np.zeros((n, 3))
-    has_face = np.zeros(n, dtype=np.bool_)
     E = np.empty((3, 3))
     for t in range(m):
         _corner_edges(V, F, t, E)
@@ -89,16 +87,12 @@ def face_basics(V, F, tol, rule):
                 obtuse = True
         for k in range(3):
             p = F[t, k]
-            has_face[p] = True
             k1 = (k + 1) % 3
             k2 = (k + 2) % 3
             if obtuse:
                 mixed[p] += (0.5 if dots[t, k] < 0.0 else 0.25) * area
             else:
                 mixed[p] += (sq[k2] * cot[t, k2] + sq[k1] * cot[t, k1]) / 8.0
-            if fallback[p, 0] == 0.0 and fallback[p, 1] == 0.0 and fallback[p, 2] == 0.0:
-                for i in range(3):
-                    fallback[p, i] = fn[t, i]
             if rule == RULE_AREA:
                 w = 1.0
             elif rule == RULE_MAX:
@@ -107,7 +101,25 @@ def face_basics(V, F, tol, rule):
                 continue
             for i in range(3):
                 normal_sum[p, i] += w * N[i]
-    return dbl, dots, cot, fn, degen, vertex_area, mixed, normal_sum, fallback, has_face
+    return dbl, dots, cot, fn, degen, vertex_area, mixed, normal_sum
+
+
+@njit(cache=True, error_model="numpy")
+def first_face_normals(F, fn, degen, n):
+    """Per vertex, the unit normal of its lowest-numbered non-degenerate face (else 0)."""
+    out = np.zeros((n, 3))
+    seen = np.zeros(n, dtype=np.bool_)
+    for t in range(F.shape[0]):
+        if degen[t]:
+            continue
+        for k in range(3):
+            p = F[t, k]
+            if not seen[p]:
+                seen[p] = True
+                out[p, 0] = fn[t, 0]
+                out[p, 1] = fn[t, 1]
+                out[p, 2] = fn[t, 2]
+    return out
 
 
 @njit(cache=True, error_model="numpy")
@@ -134,7 +146,10 @@ def angle_sums(F, angles, fn, degen, n, want_normals):
 
 @njit(cache=True, error_model="numpy")
 def normalise(vectors, fallback):
-    """Unit rows of ``vectors``; a zero row takes ``fallback``'s row (zero stays zero)."""
+    """Unit rows of ``vectors``; a zero row takes ``fallback``'s row (zero stays zero).
+
+    ``fallback`` may have zero rows, then zero rows stay zero; use
+    :func:`has_zero_rows` first to build it only when needed."""
     n = vectors.shape[0]
     out = np.empty((n, 3))
     for p in range(n):
@@ -142,17 +157,26 @@ def normalise(vectors, fallback):
         y = vectors[p, 1]
         z = vectors[p, 2]
         length = math.sqrt(x * x + y * y + z * z)
-        if length == 0.0:
+        if length == 0.0 and fallback.shape[0] > 0:
             x = fallback[p, 0]
             y = fallback[p, 1]
             z = fallback[p, 2]
             length = math.sqrt(x * x + y * y + z * z)
-            if length == 0.0:
-                length = 1.0
+        if length == 0.0:
+            length = 1.0
         out[p, 0] = x / length
         out[p, 1] = y / length
         out[p, 2] = z / length
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def has_zero_rows(vectors):
+    """True if some row of ``vectors`` (n, 3) is exactly zero."""
+    for p in range(vectors.shape[0]):
+        if vectors[p, 0] == 0.0 and vectors[p, 1] == 0.0 and vectors[p, 2] == 0.0:
+            return True
+    return False
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -224,24 +224,31 @@ def mesh_geometry(
         vertex_areas,
         mixed,
         normal_sum,
-        fallback,
-        has_face,
     ) = _k.face_basics(v, f, DEGENERATE_TOLERANCE, rule[normals])
     # numpy's arctan2 is SIMD-vectorised (several times faster than a scalar loop)
     tip = np.arctan2(double_area[:, None], corner_dots)
-    tip_sums, _, angle_normal_sum = _k.angle_sums(
+    tip_sums, valid_tip_sums, angle_normal_sum = _k.angle_sums(
         f, tip, face_normals, degenerate, n, normals in ("tip", "angle")
     )
+    has_face = valid_tip_sums > 0.0  # a non-degenerate face has all tip angles > 0
     if normals in ("tip", "angle"):
         normal_sum = angle_normal_sum
-    vn = _k.normalise(normal_sum, fallback)
+
+    def unit(vectors: np.ndarray) -> np.ndarray:
+        # a zero sum (faces that cancel, or no face) takes the first face's normal
+        fallback = np.zeros((0, 3))
+        if _k.has_zero_rows(vectors):
+            fallback = _k.first_face_normals(f, face_normals, degenerate, n)
+        return _k.normalise(vectors, fallback)
+
+    vn = unit(normal_sum)
     iterations = int(normal_iterations) if normals == "tip" else 0
     for _ in range(iterations):
         phi_p = np.arctan2(
             *_k.projected_angle_arguments(v, f, double_area, corner_dots, degenerate, vn)
         )
         _, _, normal_sum = _k.angle_sums(f, phi_p, face_normals, degenerate, n, True)
-        vn = _k.normalise(normal_sum, fallback)
+        vn = unit(normal_sum)
     phi_p = np.arctan2(
         *_k.projected_angle_arguments(v, f, double_area, corner_dots, degenerate, vn)
     )
