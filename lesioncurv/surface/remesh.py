@@ -14,7 +14,9 @@ the median area. Connectivity is untouched, so the closed 2-manifold is kept.
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sparse
 from scipy import ndimage
+from scipy.sparse.csgraph import connected_components
 
 from lesioncurv.surface.smoothing import face_normals, revert_folds, umbrella_operator
 
@@ -112,4 +114,30 @@ def relax_onto_level_set(
         bound = metric.min()
         proposed = start + shift * np.minimum(1.0, bound / np.maximum(shift_length, 1e-12))
         world = revert_folds(world, proposed, faces, reference)
-    return world / metric
+    return _revert_changed_shells(start, world, faces) / metric
+
+
+def _revert_changed_shells(start: np.ndarray, relaxed: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Return ``relaxed`` with each sheet whose volume changed by >10% put back to ``start``.
+
+    A sheet smaller than the grid (a blob of a few triangles) has no
+    meaningful field normal, and relaxing it can turn it inside out.
+    """
+    n = len(start)
+    rows = faces[:, [0, 1, 2]].reshape(-1)
+    cols = faces[:, [1, 2, 0]].reshape(-1)
+    graph = sparse.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    count, sheet = connected_components(graph, directed=False)
+    face_sheet = sheet[faces[:, 0]]
+
+    def volumes(points: np.ndarray) -> np.ndarray:
+        a, b, c = (points[faces[:, k]] - points.mean(axis=0) for k in range(3))
+        per_face = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+        return np.bincount(face_sheet, weights=per_face, minlength=count)
+
+    before, after = volumes(start), volumes(relaxed)
+    changed = (np.sign(after) != np.sign(before)) | (np.abs(after - before) > 0.1 * np.abs(before))
+    result = relaxed.copy()
+    back = changed[sheet]
+    result[back] = start[back]
+    return result
