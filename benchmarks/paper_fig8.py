@@ -20,7 +20,14 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from paper_torus import GRIDS, JITTERS, MEAN_METHODS, noisy_torus, rmse_by_method
+from paper_torus import (
+    GRIDS,
+    JITTERS,
+    MEAN_METHODS,
+    mean_curvatures,
+    noisy_torus,
+    rmse_by_method,
+)
 
 SIGMAS = np.round(np.arange(0.0, 0.3 + 1e-9, 0.025), 4)
 TABLE_SIGMAS = (0.0, 0.1, 0.3)
@@ -78,6 +85,48 @@ def markdown(results: Results) -> str:
     return "\n".join(lines)
 
 
+def advantage(results: Results, *, min_sigma: float = 0.025) -> str:
+    """Return, per panel, the range of RMSE(L-B)/RMSE(triangular) over σ_h/r ≥ ``min_sigma``."""
+    lines = ["| triangulation | points | L-B / triangular RMSE, σ_h/r ≥ 0.025 |", "|---|---|---|"]
+    noisy = SIGMAS >= min_sigma
+    for (label, n_points), table in results.items():
+        ratio = (
+            table["H_laplace_beltrami"].mean(axis=1)[noisy]
+            / table["H_triangular"].mean(axis=1)[noisy]
+        )
+        lines.append(f"| {label} | {n_points} | {ratio.min():.2f}–{ratio.max():.2f} |")
+    return "\n".join(lines)
+
+
+def zero_noise_errors(n_seeds: int) -> str:
+    """Return median, 99th percentile and max of |H error| at σ_h = 0, pooled over seeds.
+
+    Shows whether an RMSE is a uniform error or a few extreme vertices.
+    """
+    lines = [
+        "| triangulation | points | method | median abs error | p99 | max |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, triangulation, jitter in TRIANGULATIONS:
+        for n_points in GRIDS:
+            errors: dict[str, list[np.ndarray]] = {key: [] for key, _ in MEAN_METHODS}
+            for seed in range(n_seeds):
+                torus = noisy_torus(
+                    n_points, 0.0, seed=seed, triangulation=triangulation, jitter=jitter
+                )
+                fields = mean_curvatures(torus.vertices, torus.faces)
+                for key in errors:
+                    error = np.abs(fields[key] - torus.truth["H"])
+                    errors[key].append(error[np.isfinite(error)])
+            for key, name in MEAN_METHODS:
+                e = np.concatenate(errors[key])
+                lines.append(
+                    f"| {label} | {n_points} | {name} | {np.median(e):.3f} | "
+                    f"{np.percentile(e, 99):.3f} | {e.max():.3g} |"
+                )
+    return "\n".join(lines)
+
+
 def figure(results: Results, path: Path, *, n_seeds: int) -> None:
     """Write the RMSE-against-noise panels (rows: triangulations, columns: tori) as PNG."""
     import matplotlib
@@ -127,6 +176,9 @@ def main() -> None:
     args = parser.parse_args()
     results = measure(args.seeds)
     print(markdown(results))
+    print("\n" + advantage(results))
+    print("\nZero noise: distribution of |H error| over all vertices of all seeds\n")
+    print(zero_noise_errors(args.seeds))
     figure(results, args.output, n_seeds=args.seeds)
     print(f"\nwrote {args.output}")
 
