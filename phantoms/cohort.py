@@ -62,12 +62,14 @@ from phantoms.shapes import (
 
 __all__ = [
     "CLASSES",
+    "SAMPLINGS",
     "CohortCase",
     "CohortConfig",
     "cohort_cases",
     "draw_lesion",
     "generate_case",
     "write_cohort",
+    "write_sampling_study",
 ]
 
 CLASSES: tuple[str, ...] = ("smooth", "lobulated", "spiculated")
@@ -539,14 +541,105 @@ def write_cohort(
         )
         + "\n"
     )
-    csv_path = folder / "cases.csv"
-    with csv_path.open("w", newline="") as handle:
+    return _write_rows(folder / "cases.csv", rows)
+
+
+SAMPLINGS: tuple[tuple[float, float, float], ...] = (
+    (1.0, 1.0, 1.0),
+    (0.5, 0.5, 3.0),
+    (0.8, 0.8, 5.0),
+)
+"""Default voxel spacings (mm) of :func:`write_sampling_study` (issue 6, item 4)."""
+
+
+def _write_rows(path: Path, rows: list[dict[str, object]]) -> Path:
+    with path.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]) if rows else ["Image", "Mask"])
         writer.writeheader()
         writer.writerows(rows)
-    return csv_path
+    return path
 
 
-# Keep dataclasses.replace importable for callers tuning a config:
-# ``write_cohort(..., config=replace(CohortConfig(), spicules=(10, 20)))``.
-_ = replace
+def write_sampling_study(
+    out_dir: str | os.PathLike[str],
+    *,
+    n_per_class: int = 4,
+    classes: Sequence[str] = CLASSES,
+    seed: int = 0,
+    spacings: Sequence[Sequence[float]] = SAMPLINGS,
+    n_orientations: int = 3,
+    config: CohortConfig | None = None,
+    images: bool = True,
+) -> Path:
+    """Return the path of ``cases.csv`` after writing each lesion at several samplings and poses.
+
+    For reproducibility studies (intraclass correlation of descriptors across
+    samplings): lesion n of each class is the noise-free analytic lesion of
+    cohort case n (same seed and config give the same body and margin as
+    :func:`generate_case`), rendered at every spacing in ``spacings`` and
+    ``n_orientations`` poses (orientation 0: as drawn; others: an extra
+    uniform random rotation), each with its own random sub-voxel offset. No
+    segmentation noise, so differences come from sampling alone.
+
+    Returns
+    -------
+    Path
+        ``cases.csv`` with ``Image``, ``Mask``, ``Label``, ``class``,
+        ``class_index``, ``case_id`` (``<lesion_id>_s<i>_o<j>``), ``lesion_id``,
+        ``sampling_index``, ``orientation_index``, ``spacing_{x,y,z}_mm``,
+        ``offset_{i,j,k}`` and the lesion's drawn parameters.
+    """
+    cfg = config or CohortConfig()
+    unknown = [c for c in classes if c not in CLASSES]
+    if unknown:
+        raise ValueError(f"unknown lesion class {unknown[0]!r}; choose from {CLASSES}")
+    folder = Path(out_dir)
+    folder.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, object]] = []
+    for case_class in classes:
+        class_index = CLASSES.index(case_class)
+        for number in range(int(n_per_class)):
+            rng = np.random.default_rng([int(seed), 1 + class_index, int(number)])
+            shared = np.random.default_rng([int(seed), int(number)]) if cfg.paired else rng
+            lesion, params, _ = draw_lesion(case_class, shared, margin_rng=rng, config=cfg)
+            poses = np.random.default_rng([int(seed), 1 + class_index, int(number), 1])
+            lesion_id = f"{case_class}_{int(number):03d}"
+            for o in range(int(n_orientations)):
+                turn = np.eye(3) if o == 0 else random_rotation(poses)
+                posed = replace(lesion, rotation=turn @ lesion.rotation)
+                for si, spacing in enumerate(spacings):
+                    offset = poses.uniform(0.0, 1.0, 3)
+                    case_id = f"{lesion_id}_s{si}_o{o}"
+                    mask = render_mask(
+                        posed, spacing=spacing, offset=offset, source=f"<sampling {case_id}>"
+                    )
+                    mask_rel = Path("masks") / f"{case_id}_mask.nii.gz"
+                    write_nifti(mask, folder / mask_rel)
+                    image_rel = ""
+                    if images:
+                        image, _ = _synthetic_image(
+                            mask.labels > 0, np.asarray(spacing, float), poses, cfg
+                        )
+                        image_rel = str(Path("images") / f"{case_id}_image.nii.gz")
+                        write_volume(image, mask.affine, folder / image_rel)
+                    rows.append(
+                        {
+                            "Image": image_rel,
+                            "Mask": str(mask_rel),
+                            "Label": 1,
+                            "class": case_class,
+                            "class_index": list(classes).index(case_class),
+                            "case_id": case_id,
+                            "lesion_id": lesion_id,
+                            "sampling_index": si,
+                            "orientation_index": o,
+                            "spacing_x_mm": float(spacing[0]),
+                            "spacing_y_mm": float(spacing[1]),
+                            "spacing_z_mm": float(spacing[2]),
+                            "offset_i": float(offset[0]),
+                            "offset_j": float(offset[1]),
+                            "offset_k": float(offset[2]),
+                            **params,
+                        }
+                    )
+    return _write_rows(folder / "cases.csv", rows)

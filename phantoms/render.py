@@ -41,7 +41,7 @@ def grid_affine(
     *,
     spacing: Sequence[float] | np.ndarray,
     orientation: np.ndarray | None = None,
-    offset: Sequence[float] = (0.0, 0.0, 0.0),
+    offset: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
     margin: int = 2,
 ) -> tuple[np.ndarray, tuple[int, int, int]]:
     """Return the (4, 4) LPS affine and grid size of the cropped grid that covers ``shape``.
@@ -93,7 +93,7 @@ def render_mask(
     *,
     spacing: Sequence[float] | np.ndarray,
     orientation: np.ndarray | None = None,
-    offset: Sequence[float] = (0.0, 0.0, 0.0),
+    offset: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
     margin: int = 2,
     label: int | Sequence[int] = 1,
     supersample: int = 1,

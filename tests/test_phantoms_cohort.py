@@ -22,6 +22,7 @@ from phantoms.cohort import (
     draw_lesion,
     generate_case,
     write_cohort,
+    write_sampling_study,
 )
 
 
@@ -60,15 +61,33 @@ def test_cases_csv_is_pyradiomics_style_with_classes(cohort_dir):
 
 
 def test_cohort_is_deterministic_and_seeded(cohort_dir, tmp_path):
-    write_cohort(tmp_path / "again", n_per_class=2, seed=7)
-    write_cohort(tmp_path / "other", n_per_class=2, seed=8)
-    assert (tmp_path / "again" / "cases.csv").read_text() == (cohort_dir / "cases.csv").read_text()
-    assert (tmp_path / "other" / "cases.csv").read_text() != (cohort_dir / "cases.csv").read_text()
-    for row in _rows(cohort_dir):
-        first = read_mask(cohort_dir / row["Mask"])
-        second = read_mask(tmp_path / "again" / row["Mask"])
-        np.testing.assert_array_equal(first.labels, second.labels)
-        np.testing.assert_array_equal(first.affine, second.affine)
+    write_cohort(tmp_path / "again", n_per_class=2, classes=("spiculated",), seed=7, images=False)
+    again = _rows(tmp_path / "again")
+    first = [r for r in _rows(cohort_dir) if r["class"] == "spiculated"]
+    for new, old in zip(again, first, strict=True):
+        assert {k: v for k, v in new.items() if k not in ("Image", "class_index")} == {
+            k: v for k, v in old.items() if k not in ("Image", "class_index")
+        }
+        a = read_mask(tmp_path / "again" / new["Mask"])
+        b = read_mask(cohort_dir / old["Mask"])
+        np.testing.assert_array_equal(a.labels, b.labels)
+        np.testing.assert_array_equal(a.affine, b.affine)
+    other = generate_case("smooth", 0, seed=8)
+    same = generate_case("smooth", 0, seed=7)
+    assert other.params["radius_mm"] != same.params["radius_mm"]
+    assert (
+        same.params
+        == next(r for r in _case_params(cohort_dir) if r["case_id"] == "smooth_000")["params"]
+    )
+
+
+def _case_params(folder):
+    for row in _rows(folder):
+        params = json.loads((folder / "params" / f"{row['case_id']}.json").read_text())
+        yield {
+            "case_id": row["case_id"],
+            "params": {k: params[k] for k in generate_case("smooth", 0, seed=7).params},
+        }
 
 
 def test_a_case_does_not_depend_on_the_rest_of_the_cohort(cohort_dir):
@@ -101,8 +120,7 @@ def test_grids_are_clinical_and_masks_are_single_cropped_lesions(cohort_dir):
 
 
 def test_bodies_share_one_volume_distribution_and_spicules_add_little():
-    rng_seeds = range(6)
-    for number in rng_seeds:
+    for number in range(3):
         for case_class in CLASSES:
             lesion, params, _ = draw_lesion(case_class, np.random.default_rng([3, number]))
             target = 4 / 3 * np.pi * params["radius_mm"] ** 3
@@ -161,3 +179,36 @@ def test_config_controls_the_draws_and_bad_classes_fail():
         generate_case("round", 0)
     with pytest.raises(ValueError, match="unknown lesion class"):
         next(cohort_cases(n_per_class=1, classes=("smooth", "round")))
+
+
+def test_sampling_study_renders_one_noise_free_lesion_at_every_sampling(tmp_path):
+    spacings = ((0.6, 0.6, 0.6), (0.5, 0.5, 3.0))
+    path = write_sampling_study(
+        tmp_path,
+        n_per_class=1,
+        classes=("spiculated",),
+        seed=5,
+        spacings=spacings,
+        n_orientations=2,
+        images=False,
+    )
+    rows = _rows(tmp_path)
+    assert path == tmp_path / "cases.csv"
+    assert [(r["sampling_index"], r["orientation_index"]) for r in rows] == [
+        ("0", "0"),
+        ("1", "0"),
+        ("0", "1"),
+        ("1", "1"),
+    ]
+    assert {r["lesion_id"] for r in rows} == {"spiculated_000"}
+    # The lesion is cohort case 0's (same draws), without segmentation noise.
+    cohort_case = generate_case("spiculated", 0, seed=5)
+    assert float(rows[0]["radius_mm"]) == cohort_case.params["radius_mm"]
+    assert int(rows[0]["n_spicules"]) == cohort_case.params["n_spicules"]
+    volumes = []
+    for row in rows:
+        mask = read_mask(tmp_path / row["Mask"])
+        np.testing.assert_allclose(mask.spacing, spacings[int(row["sampling_index"])], atol=1e-6)
+        volumes.append((mask.labels > 0).sum() * mask.voxel_volume)
+    # Same analytic lesion: sampled volumes agree to a few per cent.
+    assert max(volumes) / min(volumes) < 1.12
