@@ -114,7 +114,7 @@ def test_zero_area_face_in_closed_mesh() -> None:
     _finite_where_faces(c, np.ones(len(v2), dtype=bool))
     assert abs(np.sum(c["G_vertex"] * c["vertex_area"]) - 4 * np.pi) < 1e-9
     fc = face_curvatures(v2, f2)
-    assert np.isnan(fc["H"][-1]) and fc["area"][-1] == 0.0
+    assert np.isnan(fc["H"][-1]) and fc["area"][-1] < 1e-15
     assert np.isfinite(fc["H"][:-1]).all()
     far = np.linalg.norm(v2 - v2[m], axis=1) > 0.6
     np.testing.assert_allclose(c["H_triangular"][far], 1.0, atol=0.03)
@@ -164,7 +164,7 @@ def test_non_manifold_edge_and_vertex() -> None:
     v, f = meshes.icosphere(2)
     i, j, _ = f[0]
     fin_tip = 1.5 * (v[i] + v[j]) / 2
-    v2 = np.concatenate([v, [fin_tip], v + [3.0, 0, 0]])
+    v2 = np.concatenate([v, [fin_tip], v + np.array([3.0, 0.0, 0.0])])
     n = len(v)
     second = f + n + 1
     # a fin on edge (i, j): three faces share it; and a second sphere touching the

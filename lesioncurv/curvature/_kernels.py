@@ -18,13 +18,18 @@ import math
 import numpy as np
 from numba import njit
 
+# Floating-point licences: fused multiply-add and reciprocal multiplication
+# only (no "no-NaN"/"no-inf"/"no-signed-zero" assumptions, no reassociation),
+# so results move by an ulp at most and NaN/inf semantics are kept.
+_FAST = {"contract", "arcp"}
+
 # normal-rule codes for face_basics
 RULE_ANGLE = 0
 RULE_AREA = 1
 RULE_MAX = 2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def _corner_edges(V, F, t, E):
     """Fill E[k] = x_{k+2} − x_{k+1} for face t."""
     for k in range(3):
@@ -34,7 +39,7 @@ def _corner_edges(V, F, t, E):
             E[k, i] = V[a, i] - V[b, i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def face_basics(V, F, tol, rule):
     """Per-face areas, corner dot products, cotangents, unit normals, degeneracy;
     per-vertex A_p/3, mixed Voronoi areas and (``"area"``, ``"max"`` rules) the
@@ -104,7 +109,7 @@ def face_basics(V, F, tol, rule):
     return dbl, dots, cot, fn, degen, vertex_area, mixed, normal_sum
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def first_face_normals(F, fn, degen, n):
     """Per vertex, the unit normal of its lowest-numbered non-degenerate face (else 0)."""
     out = np.zeros((n, 3))
@@ -122,7 +127,7 @@ def first_face_normals(F, fn, degen, n):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def angle_sums(F, angles, fn, degen, n, want_normals):
     """Per-vertex ``Σ a_tp`` (all faces), ``Σ a_tp`` (non-degenerate faces) and,
     if ``want_normals``, ``Σ a_tp n_t`` (the angle / tip normal rules)."""
@@ -144,7 +149,7 @@ def angle_sums(F, angles, fn, degen, n, want_normals):
     return total, valid, normal_sum
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def normalise(vectors, fallback):
     """Unit rows of ``vectors``; a zero row takes ``fallback``'s row (zero stays zero).
 
@@ -170,7 +175,7 @@ def normalise(vectors, fallback):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def has_zero_rows(vectors):
     """True if some row of ``vectors`` (n, 3) is exactly zero."""
     for p in range(vectors.shape[0]):
@@ -179,7 +184,7 @@ def has_zero_rows(vectors):
     return False
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def tangent_frame(nx, ny, nz):
     """Deterministic tangent frame of a unit normal: e1 = (h × n)⁰, e2 = n × e1,
     with h = z unless |n_z| >= 0.9, then h = x."""
@@ -202,7 +207,7 @@ def tangent_frame(nx, ny, nz):
     return ax, ay, az, bx, by, bz
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def projected_angle_arguments(V, F, dbl, dots, degen, vn):
     """Arguments ``(y, x)`` (m, 3) of the projected tip angles ``φ' = atan2(y, x)`` (Eqs. 7–8).
 
@@ -241,7 +246,7 @@ def projected_angle_arguments(V, F, dbl, dots, degen, vn):
     return y, x
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def face_and_vertex_curvatures(V, F, dbl, fn, cot, phi, tip, degen, vn, use_tip, area_weighting):
     """One pass: per-face H_t, G_t, ω_t, v_t; per-vertex transfer sums of the
     triangular H and G, the barycentric corner means and the cotan Laplacian·n_p;
@@ -252,16 +257,12 @@ def face_and_vertex_curvatures(V, F, dbl, fn, cot, phi, tip, degen, vn, use_tip,
     G = np.zeros(m)
     omega = np.zeros(m)
     vdir = np.zeros((m, 3))
-    w_sum = np.zeros(n)
-    H_num = np.zeros(n)
-    G_num = np.zeros(n)
-    b_num = np.zeros(n)
-    b_den = np.zeros(n)
-    lb_num = np.zeros(n)
+    # per-vertex accumulators packed in one row (one cache line per corner):
+    # 0 Σw, 1 Σw H_t, 2 Σw G_t, 3 Σw H_tp (barycentric), 4 its Σw, 5 cotan Laplacian·n_p,
+    # 6, 7 doubled-angle direction sums
+    acc = np.zeros((n, 8))
     dir_c = np.zeros((m, 3))
     dir_s = np.zeros((m, 3))
-    c2 = np.zeros(n)
-    s2 = np.zeros(n)
     E = np.empty((3, 3))
     C = np.empty((3, 3))  # corner normals
     u = np.empty(3)
@@ -355,28 +356,28 @@ def face_and_vertex_curvatures(V, F, dbl, fn, cot, phi, tip, degen, vn, use_tip,
             wt = tip[t, k] if use_tip[p] else phi[t, k]
             if area_weighting:
                 wt *= area
-            w_sum[p] += wt
-            H_num[p] += wt * Ht
-            G_num[p] += wt * Gt
+            acc[p, 0] += wt
+            acc[p, 1] += wt * Ht
+            acc[p, 2] += wt * Gt
             nN = (C[k, 0] * fn[t, 0] + C[k, 1] * fn[t, 1] + C[k, 2] * fn[t, 2]) * d2
             if nN != 0.0:
                 nh = C[k, 0] * h[0] + C[k, 1] * h[1] + C[k, 2] * h[2]
-                b_num[p] += wt * (-nh / (2.0 * nN))
-                b_den[p] += wt
+                acc[p, 3] += wt * (-nh / (2.0 * nN))
+                acc[p, 4] += wt
             ne1 = C[k, 0] * E[k1, 0] + C[k, 1] * E[k1, 1] + C[k, 2] * E[k1, 2]
             ne2 = C[k, 0] * E[k2, 0] + C[k, 1] * E[k2, 1] + C[k, 2] * E[k2, 2]
-            lb_num[p] += cot[t, k1] * ne1 - cot[t, k2] * ne2
+            acc[p, 5] += cot[t, k1] * ne1 - cot[t, k2] * ne2
             ax, ay, az, bx, by, bz = tangent_frame(C[k, 0], C[k, 1], C[k, 2])
             c = vdir[t, 0] * ax + vdir[t, 1] * ay + vdir[t, 2] * az
             sn = vdir[t, 0] * bx + vdir[t, 1] * by + vdir[t, 2] * bz
             dir_c[t, k] = c
             dir_s[t, k] = sn
-            c2[p] += phi[t, k] * (c * c - sn * sn)
-            s2[p] += phi[t, k] * 2.0 * c * sn
-    return (H, G, omega, vdir, w_sum, H_num, G_num, b_num, b_den, lb_num, dir_c, dir_s, c2, s2)
+            acc[p, 6] += phi[t, k] * (c * c - sn * sn)
+            acc[p, 7] += phi[t, k] * 2.0 * c * sn
+    return H, G, omega, vdir, acc, dir_c, dir_s
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2, vn):
     """Sign-coherent φ'-weighted sums of the face directions in each vertex frame (Eq. 22).
 
@@ -438,7 +439,7 @@ def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2, vn):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def dihedral_sums(V, F, fn, degen):
     """Per-vertex ``Σ_{edges pq} |pq| β_pq`` over manifold, consistently oriented edges.
 

@@ -37,36 +37,34 @@ def _run_kernel(geom: MeshGeometry, weighting: str) -> dict[str, np.ndarray]:
     umbrella) the plain tip angles stand in (docs/methods.md).
     """
     use_tip = (geom.valid_projected_tip_angle_sums <= 0.0) & geom.has_face
-    (H, G, omega, vdir, w_sum, H_num, G_num, b_num, b_den, lb_num, dir_c, dir_s, c2, s2) = (
-        _k.face_and_vertex_curvatures(
-            geom.vertices,
-            geom.faces,
-            geom.double_face_areas,
-            geom.face_normals,
-            geom.cotangents,
-            geom.projected_tip_angles,
-            geom.tip_angles,
-            geom.degenerate,
-            geom.vertex_normals,
-            use_tip,
-            weighting == "area",
-        )
+    H, G, omega, vdir, acc, dir_c, dir_s = _k.face_and_vertex_curvatures(
+        geom.vertices,
+        geom.faces,
+        geom.double_face_areas,
+        geom.face_normals,
+        geom.cotangents,
+        geom.projected_tip_angles,
+        geom.tip_angles,
+        geom.degenerate,
+        geom.vertex_normals,
+        use_tip,
+        weighting == "area",
     )
     return {
         "H": H,
         "G": G,
         "omega": omega,
         "direction": vdir,
-        "w_sum": w_sum,
-        "H_num": H_num,
-        "G_num": G_num,
-        "b_num": b_num,
-        "b_den": b_den,
-        "lb_num": lb_num,
+        "w_sum": acc[:, 0],
+        "H_num": acc[:, 1],
+        "G_num": acc[:, 2],
+        "b_num": acc[:, 3],
+        "b_den": acc[:, 4],
+        "lb_num": acc[:, 5],
         "dir_c": dir_c,
         "dir_s": dir_s,
-        "c2": c2,
-        "s2": s2,
+        "c2": np.ascontiguousarray(acc[:, 6]),
+        "s2": np.ascontiguousarray(acc[:, 7]),
     }
 
 
