@@ -75,19 +75,8 @@ def test_cohort_is_deterministic_and_seeded(cohort_dir, tmp_path):
     other = generate_case("smooth", 0, seed=8)
     same = generate_case("smooth", 0, seed=7)
     assert other.params["radius_mm"] != same.params["radius_mm"]
-    assert (
-        same.params
-        == next(r for r in _case_params(cohort_dir) if r["case_id"] == "smooth_000")["params"]
-    )
-
-
-def _case_params(folder):
-    for row in _rows(folder):
-        params = json.loads((folder / "params" / f"{row['case_id']}.json").read_text())
-        yield {
-            "case_id": row["case_id"],
-            "params": {k: params[k] for k in generate_case("smooth", 0, seed=7).params},
-        }
+    saved = json.loads((cohort_dir / "params" / "smooth_000.json").read_text())
+    assert {key: saved[key] for key in same.params} == same.params
 
 
 def test_a_case_does_not_depend_on_the_rest_of_the_cohort(cohort_dir):
