@@ -131,26 +131,47 @@ def test_interrupted_batch_resumes_to_the_clean_result(cases_and_clean, tmp_path
     assert read_rows(output) == read_rows(clean)
 
 
-def test_killed_worker_is_an_error_row_then_resumes(cases_and_clean, tmp_path):
-    cases_csv, clean = cases_and_clean
+def test_killed_worker_is_an_error_row_then_resumes(tmp_path):
+    names = list(NAMES)
+    names[3] = "03_pidfile_lesions=1.nii"  # tells which worker runs it, holds while told
+    cases_csv = make_cases(tmp_path / "cases", names)
+    clean = tmp_path / "clean.csv"
+    run_batch(
+        read_cases_csv(cases_csv),
+        clean,
+        jobs=1,
+        case_function=fake_extract,
+        columns=FAKE_COLUMNS,
+        progress=False,
+    )
+    pid_file, hold_file = (
+        tmp_path / "cases" / "03_pidfile_lesions=1.pid",
+        tmp_path / "cases" / "03_pidfile_lesions=1.hold",
+    )
+    pid_file.unlink()
+    hold_file.write_bytes(b"")
     output = tmp_path / "features.csv"
     process = start_batch(cases_csv, output)
-    wait_for_data_lines(output, 2, process)
-    children = children_of(process.pid)
-    assert children
-    victim = min(children)
+    for _ in range(1200):
+        if pid_file.exists() and pid_file.read_text():
+            break
+        assert process.poll() is None, process.communicate()
+        time.sleep(0.05)
+    victim = int(pid_file.read_text())
+    assert victim in children_of(process.pid)
     os.kill(victim, signal.SIGKILL)
-    stdout, _ = process.communicate(timeout=120)
-    assert process.returncode == 1 and "1 failed" in stdout
+    stdout, stderr = process.communicate(timeout=120)
+    assert process.returncode == 1 and "1 failed" in stdout, stderr
     rows = read_rows(output)
     crashed = [row for row in rows if row["status"] == "error"]
-    assert len(crashed) == 1
+    assert [row["case_id"] for row in crashed] == ["4_03_pidfile_lesions=1"]
     assert crashed[0]["error"] == (
         "WorkerCrashed: worker process died while running the case (killed by SIGKILL)"
     )
 
+    hold_file.unlink()
     rerun = start_batch(cases_csv, output)
     stdout, stderr = rerun.communicate(timeout=120)
     assert rerun.returncode == 0, stderr
-    assert f"1 ok, 0 failed, {len(NAMES) - 1} skipped" in stdout
+    assert f"1 ok, 0 failed, {len(names) - 1} skipped" in stdout
     assert read_rows(output) == read_rows(clean)

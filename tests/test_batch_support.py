@@ -3,9 +3,11 @@
 The behaviour of :func:`fake_extract` is chosen by words in the mask's file name:
 ``bad`` raises a LabelError (bad input), ``bug`` a plain RuntimeError, ``exit``
 calls ``os._exit(7)``, ``segv`` kills itself with SIGSEGV, ``hang`` sleeps far
-past any timeout, ``hog`` allocates memory until stopped, ``slow`` sleeps a
-little first. Otherwise it returns ``lesions=N`` rows (default 1) whose values
-depend only on the case, so runs can be compared.
+past any timeout, ``hog`` allocates 3 GiB and holds it, ``pidfile`` writes its
+process id next to the mask and waits while a ``.hold`` file is there,
+``slow`` (or ``slow0.5``) sleeps a little first. Otherwise it returns
+``lesions=N`` rows (default 1) whose values depend only on the case, so runs
+can be compared.
 """
 
 from __future__ import annotations
@@ -48,10 +50,14 @@ def fake_extract(mask, *, label=None, config=None, image=None, case_id=None):
         time.sleep(600)
     if "hog" in name:
         hoard = []
-        for _ in range(40):  # up to 4 GiB, in touched 100 MiB pieces
+        for _ in range(30):  # up to 3 GiB in touched 100 MiB pieces, then hold it
             hoard.append(bytearray(100 * 2**20))
             time.sleep(0.01)
-        return []
+        time.sleep(600)
+    if "pidfile" in name:  # say which worker runs this case; wait while a .hold file exists
+        Path(mask).with_suffix(".pid").write_text(str(os.getpid()))
+        while Path(mask).with_suffix(".hold").exists():
+            time.sleep(0.05)
     if "slow" in name:
         seconds = re.search(r"slow(\d+\.\d+|\d+)", name)
         time.sleep(float(seconds.group(1)) if seconds else 0.3)

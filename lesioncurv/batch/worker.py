@@ -49,6 +49,8 @@ _FRAME_HEADER = struct.Struct(">Q")
 _POLL_INTERVAL = 0.02
 #: Seconds a new child may take to import the case function before we give up.
 _STARTUP_TIMEOUT = 300.0
+#: Times a child that dies while starting is started again before the batch stops.
+_STARTUP_ATTEMPTS = 3
 #: Thread pools of numerical libraries, pinned to one thread per worker unless
 #: the user set them: N single-threaded workers beat N workers fighting over cores.
 _THREAD_VARIABLES = (
@@ -203,11 +205,26 @@ class CaseWorker:
     def start(self) -> None:
         """Start the child and wait until it has imported the case function.
 
+        A child that dies while starting (killed, out of memory) is started
+        again, up to :data:`_STARTUP_ATTEMPTS` times.
+
         Raises
         ------
         BatchError
-            The child could not import the case function or died while starting.
+            The child could not import the case function, the function cannot
+            be sent to it, or it died on every attempt to start.
         """
+        reason = ""
+        for _ in range(_STARTUP_ATTEMPTS):
+            reason = self._start_once()
+            if not reason:
+                return
+        raise BatchError(
+            f"batch worker process could not start ({reason}; {_STARTUP_ATTEMPTS} attempts)"
+        )
+
+    def _start_once(self) -> str:
+        """Start one child; return "" when it is ready, else why it died."""
         self.kill()
         if self.settings.stderr_path is not None and self._stderr is None:
             self._stderr = open(self.settings.stderr_path, "ab")
@@ -231,9 +248,10 @@ class CaseWorker:
         try:
             assert self._process.stdin is not None
             _write_frame(self._process.stdin, ("init", init))
-        except (BrokenPipeError, OSError) as error:
+        except (BrokenPipeError, ConnectionResetError) as error:
+            reason = self._death_reason(None)
             self.kill()
-            raise BatchError(f"batch worker process died while starting ({error})") from error
+            return f"{reason}: {error}"
         except (pickle.PicklingError, AttributeError, TypeError) as error:
             self.kill()
             raise BatchError(
@@ -242,13 +260,13 @@ class CaseWorker:
             ) from error
         reply = self._wait_for_message(time.monotonic() + _STARTUP_TIMEOUT, memory_limit=None)
         if isinstance(reply, tuple) and reply and reply[0] == "ready":
-            return
+            return ""
         if isinstance(reply, tuple) and reply and reply[0] == "init-error":
             self.kill()
             raise BatchError(f"batch worker process could not start: {reply[1]}")
-        reason = self._death_reason(reply)
+        reason = "it did not answer in time" if reply == ("timeout",) else self._death_reason(reply)
         self.kill()
-        raise BatchError(f"batch worker process could not start ({reason})")
+        return reason
 
     @property
     def alive(self) -> bool:
