@@ -71,6 +71,18 @@ def test_lesion_html_embeds_the_png_and_the_values(tmp_path: Path) -> None:
     assert "shape_sphericity" in page and "raw_triangular_H_norm_p95" in page
 
 
+def test_several_lesions_draw_the_largest_and_list_all(tmp_path: Path) -> None:
+    two = PHANTOM.parent / "two_lesions.nii.gz"
+    page = write_report(two, tmp_path / "two.html").read_text(encoding="utf-8")
+    listing = page[page.index("Lesions in the mask") :]
+    rows = re.findall(r"<tr><td>(\d+)</td><td>\d+</td><td>([0-9.e+]+)</td>.*?</tr>", listing)
+    assert len(rows) == 2
+    volumes = {label: float(volume) for label, volume in rows}
+    largest = max(volumes, key=volumes.__getitem__)
+    assert re.search(rf"<tr><td>{largest}</td>.*?<td>drawn</td></tr>", listing)
+    assert f"label {largest}" in page
+
+
 def test_cli_report_mask_exit_zero(tmp_path: Path) -> None:
     output = tmp_path / "cli.png"
     assert main(["report", str(BREAST), "-o", str(output)]) == 0
