@@ -143,6 +143,21 @@ def test_case_function_that_cannot_reach_a_worker_is_a_clear_error(tmp_path):
         )
 
 
+def test_worker_that_dies_while_starting_is_started_again(tmp_path, monkeypatch):
+    flag = tmp_path / "die-once"
+    flag.write_bytes(b"")
+    monkeypatch.setenv("LESIONCURV_TEST_DIE_ON_IMPORT", str(flag))
+    cases = read_cases_csv(make_cases(tmp_path, ["a.nii"]))
+    summary = batch(cases, tmp_path / "o.csv", jobs=1)
+    assert not flag.exists() and (summary.ok, summary.failed) == (1, 0)
+
+    flag = tmp_path / "die-always"
+    flag.write_bytes(b"")
+    monkeypatch.setenv("LESIONCURV_TEST_DIE_ON_IMPORT", str(flag))
+    with pytest.raises(BatchError, match=r"could not start \(exit code 9; 3 attempts\)"):
+        batch(cases, tmp_path / "o2.csv", jobs=1)
+
+
 def test_case_result_pickles():
     result = worker_module.CaseResult("a", [{"x": 1.5}], None, 0.1)
     assert pickle.loads(pickle.dumps(result)) == result and result.ok

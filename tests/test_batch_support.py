@@ -22,6 +22,14 @@ from pathlib import Path
 
 from lesioncurv.errors import LabelError
 
+# A worker process that imports this module dies while starting if this names a
+# file that exists; "once" in the file's name removes it first (so the next start works).
+_DIE_FLAG = os.environ.get("LESIONCURV_TEST_DIE_ON_IMPORT")
+if _DIE_FLAG and os.path.exists(_DIE_FLAG):
+    if "once" in _DIE_FLAG:
+        os.unlink(_DIE_FLAG)
+    os._exit(9)
+
 FAKE_FEATURES = ["n_lesions", "volume", "ratio", "tiny", "note", "flag", "missing"]
 FAKE_COLUMNS = [
     "case_id",
