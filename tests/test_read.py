@@ -177,6 +177,15 @@ def test_missing_file(tmp_path):
         read_mask(path)
 
 
+def test_unreadable_file(tmp_path, monkeypatch):
+    path = tmp_path / "locked.nrrd"
+    sitk.WriteImage(_sitk_image(_labels(), LPS_AFFINE), str(path))
+    # chmod does not stop root (CI containers): make the access check fail instead.
+    monkeypatch.setattr("lesioncurv.read.io.os.access", lambda *args, **kwargs: False)
+    with pytest.raises(MaskFileError, match=r"locked\.nrrd.*permission denied"):
+        read_mask(path)
+
+
 def test_corrupt_nifti(tmp_path):
     path = tmp_path / "bad.nii.gz"
     path.write_bytes(gzip.compress(b"this is not a nifti header" * 3))
