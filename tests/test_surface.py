@@ -312,3 +312,17 @@ def test_large_volume_is_meshed_on_the_lesion_box_only():
     _assert_closed_outward(surface)
     # The volume is 78.6 MB; a float64 copy would be 629 MB. The box is 0.38 M voxels.
     assert peak < 0.5 * labels.nbytes, peak
+
+
+def test_reflected_large_volume_is_not_copied():
+    # A y-flipped direction (common in DICOM/ITK) makes the canonical view strided.
+    labels = np.zeros((400, 400, 200), np.int32)
+    labels[100:130, 200:240, 50:60] = 5
+    affine = np.diag([0.7, -0.7, 2.0, 1.0])
+    mask = read_mask(labels, affine=affine)
+    tracemalloc.start()
+    (surface,) = surface_from_mask(mask, label=5)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    _assert_closed_outward(surface)
+    assert peak < 0.05 * labels.nbytes, peak  # the volume is 128 MB

@@ -33,13 +33,19 @@ def _label_boxes(
         raise LabelError(_absent_message(wanted, labels, source))
     if largest == 0:
         raise LabelError(f"{source}: mask is empty (no nonzero label)")
+    # find_objects walks strided views (the canonical view) without copying.
+    if wanted is not None and wanted <= _MAX_LABEL_FOR_FIND_OBJECTS:
+        box = ndimage.find_objects(labels, max_label=wanted)[wanted - 1]
+        if box is None:
+            raise LabelError(_absent_message(wanted, labels, source))
+        return {wanted: box}
     if wanted is not None:
         index = np.nonzero(np.equal(labels, wanted))
         if len(index[0]) == 0:
             raise LabelError(_absent_message(wanted, labels, source))
         return {wanted: tuple(slice(int(i.min()), int(i.max()) + 1) for i in index)}
     if largest <= _MAX_LABEL_FOR_FIND_OBJECTS:
-        boxes = ndimage.find_objects(np.ascontiguousarray(labels))
+        boxes = ndimage.find_objects(labels)
         return {value + 1: box for value, box in enumerate(boxes) if box is not None}
     result = {}
     for value in np.unique(labels):

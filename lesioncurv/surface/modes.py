@@ -190,7 +190,7 @@ def _sdf_gauss(
         relax_iterations=relax_iterations,
         shape_field=smooth,
     )
-    return mesh[0], mesh[1], {**mesh[2], "sigma_mm": sigma}
+    return mesh[0], mesh[1], {**mesh[2], "sigma_mm": float(sigma)}
 
 
 def _keep_detail(
@@ -237,7 +237,7 @@ def _taubin(
     smoothed = taubin_smooth(
         world, faces, smoothing_mm=length, lower=world - 0.5 * spacing, upper=world + 0.5 * spacing
     )
-    return smoothed / spacing, faces, {"smoothing_mm": length}
+    return smoothed / spacing, faces, {"smoothing_mm": float(length)}
 
 
 _LEVEL_SET_DEFAULTS = {
