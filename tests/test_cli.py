@@ -183,3 +183,24 @@ def test_python_dash_m_entry_point():
         check=False,
     )
     assert result.returncode == 0 and result.stdout.startswith("lesioncurv ")
+
+
+def test_phantom_cohort_writes_a_batch_ready_cases_csv(tmp_path):
+    from lesioncurv.batch import read_cases_csv
+
+    output = tmp_path / "cohort"
+    args = ["phantom", "cohort", "-o", str(output), "--n-per-class", "1", "--seed", "3"]
+    assert main([*args, "--classes", "smooth", "spiculated"]) == 0
+    table = pd.read_csv(output / "cases.csv")
+    assert list(table["class"]) == ["smooth", "spiculated"]
+    cases = read_cases_csv(output / "cases.csv")
+    assert all(Path(case.mask).exists() for case in cases)
+    assert main([*args, "--classes", "square"]) == 2
+
+
+def test_phantom_bundled_regenerates_the_committed_files(tmp_path):
+    from phantoms import bundled_names
+
+    assert main(["phantom", "bundled", "-o", str(tmp_path)]) == 0
+    written = sorted(p.name for p in tmp_path.glob("*.nii.gz"))
+    assert written == sorted(f"{name}.nii.gz" for name in bundled_names())
