@@ -208,8 +208,26 @@ def tangent_frame(nx, ny, nz):
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def projected_angle_arguments(V, F, dbl, dots, degen, vn):
-    """Arguments ``(y, x)`` (m, 3) of the projected tip angles ``φ' = atan2(y, x)`` (Eqs. 7–8).
+def tangent_frames(vn):
+    """(n, 6) rows ``(e1, e2)`` of :func:`tangent_frame` for every vertex normal."""
+    n = vn.shape[0]
+    out = np.empty((n, 6))
+    for p in range(n):
+        ax, ay, az, bx, by, bz = tangent_frame(vn[p, 0], vn[p, 1], vn[p, 2])
+        out[p, 0] = ax
+        out[p, 1] = ay
+        out[p, 2] = az
+        out[p, 3] = bx
+        out[p, 4] = by
+        out[p, 5] = bz
+    return out
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def projected_angle_arguments(V, F, dbl, dots, degen, vn, solid):
+    """Arguments ``(y, x)`` (m, 3) of the projected tip angles ``φ' = atan2(y, x)`` (Eqs. 7–8)
+    and, if ``solid``, the arguments ``(num, den)`` (m,) of the solid angle of the
+    three vertex normals, ``ω_t = 2·atan2(num, den)`` (Eq. 3, van Oosterom–Strackee).
 
     ``y = |n·N_t|``, ``x = e1·e2 − (n·e1)(n·e2)`` with e1, e2 the edges leaving
     the corner and n the vertex normal. A degenerate face has no plane to
@@ -219,7 +237,10 @@ def projected_angle_arguments(V, F, dbl, dots, degen, vn):
     m = F.shape[0]
     y = np.empty((m, 3))
     x = np.empty((m, 3))
+    num = np.zeros(m if solid else 0)
+    den = np.ones(m if solid else 0)
     E = np.empty((3, 3))
+    C = np.empty((3, 3))
     for t in range(m):
         d2 = dbl[t]
         if degen[t]:
@@ -238,24 +259,38 @@ def projected_angle_arguments(V, F, dbl, dots, degen, vn):
             n0 = vn[p, 0]
             n1 = vn[p, 1]
             n2 = vn[p, 2]
+            C[k, 0] = n0
+            C[k, 1] = n1
+            C[k, 2] = n2
             # edges leaving corner k: e1 = E_{k+2}, e2 = -E_{k+1}
             ne1 = n0 * E[k2, 0] + n1 * E[k2, 1] + n2 * E[k2, 2]
             ne2 = -(n0 * E[k1, 0] + n1 * E[k1, 1] + n2 * E[k1, 2])
             y[t, k] = abs(n0 * nx + n1 * ny + n2 * nz)
             x[t, k] = dots[t, k] - ne1 * ne2
-    return y, x
+        if solid:
+            num[t] = (
+                C[0, 0] * (C[1, 1] * C[2, 2] - C[1, 2] * C[2, 1])
+                + C[0, 1] * (C[1, 2] * C[2, 0] - C[1, 0] * C[2, 2])
+                + C[0, 2] * (C[1, 0] * C[2, 1] - C[1, 1] * C[2, 0])
+            )
+            dd = 1.0
+            for i in range(3):
+                dd += C[0, i] * C[1, i] + C[1, i] * C[2, i] + C[2, i] * C[0, i]
+            den[t] = dd
+    return y, x, num, den
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def face_and_vertex_curvatures(V, F, dbl, fn, cot, phi, tip, degen, vn, use_tip, area_weighting):
-    """One pass: per-face H_t, G_t, ω_t, v_t; per-vertex transfer sums of the
+def face_and_vertex_curvatures(
+    V, F, dbl, fn, cot, phi, tip, degen, vn, frames, omega, use_tip, area_weighting
+):
+    """One pass: per-face H_t, G_t = ω_t/A_t, v_t; per-vertex transfer sums of the
     triangular H and G, the barycentric corner means and the cotan Laplacian·n_p;
     v_t in each corner's vertex frame (:func:`tangent_frame`) and its doubled-angle sums."""
     m = F.shape[0]
     n = V.shape[0]
     H = np.zeros(m)
     G = np.zeros(m)
-    omega = np.zeros(m)
     vdir = np.zeros((m, 3))
     # per-vertex accumulators packed in one row (one cache line per corner):
     # 0 Σw, 1 Σw H_t, 2 Σw G_t, 3 Σw H_tp (barycentric), 4 its Σw, 5 cotan Laplacian·n_p,
@@ -303,18 +338,7 @@ def face_and_vertex_curvatures(V, F, dbl, fn, cot, phi, tip, degen, vn, use_tip,
         s12 = 0.5 * (a12 + a21) * inv
         Ht = 0.5 * (s11 + s22)
         H[t] = Ht
-        # solid angle of the three vertex normals (van Oosterom-Strackee)
-        triple = (
-            C[0, 0] * (C[1, 1] * C[2, 2] - C[1, 2] * C[2, 1])
-            + C[0, 1] * (C[1, 2] * C[2, 0] - C[1, 0] * C[2, 2])
-            + C[0, 2] * (C[1, 0] * C[2, 1] - C[1, 1] * C[2, 0])
-        )
-        den = 1.0
-        for i in range(3):
-            den += C[0, i] * C[1, i] + C[1, i] * C[2, i] + C[2, i] * C[0, i]
-        om = 2.0 * math.atan2(triple, den)
-        omega[t] = om
-        Gt = om / (0.5 * d2)
+        Gt = omega[t] / (0.5 * d2)
         G[t] = Gt
         # eigenvector of [[s11, s12], [s12, s22]] for the eigenvalue of larger |λ|:
         # (s12, λ − s11) or (λ − s22, s12), whichever is longer (stable); (1, 0) if isotropic
@@ -367,18 +391,17 @@ def face_and_vertex_curvatures(V, F, dbl, fn, cot, phi, tip, degen, vn, use_tip,
             ne1 = C[k, 0] * E[k1, 0] + C[k, 1] * E[k1, 1] + C[k, 2] * E[k1, 2]
             ne2 = C[k, 0] * E[k2, 0] + C[k, 1] * E[k2, 1] + C[k, 2] * E[k2, 2]
             acc[p, 5] += cot[t, k1] * ne1 - cot[t, k2] * ne2
-            ax, ay, az, bx, by, bz = tangent_frame(C[k, 0], C[k, 1], C[k, 2])
-            c = vdir[t, 0] * ax + vdir[t, 1] * ay + vdir[t, 2] * az
-            sn = vdir[t, 0] * bx + vdir[t, 1] * by + vdir[t, 2] * bz
+            c = vdir[t, 0] * frames[p, 0] + vdir[t, 1] * frames[p, 1] + vdir[t, 2] * frames[p, 2]
+            sn = vdir[t, 0] * frames[p, 3] + vdir[t, 1] * frames[p, 4] + vdir[t, 2] * frames[p, 5]
             dir_c[t, k] = c
             dir_s[t, k] = sn
             acc[p, 6] += phi[t, k] * (c * c - sn * sn)
             acc[p, 7] += phi[t, k] * 2.0 * c * sn
-    return H, G, omega, vdir, acc, dir_c, dir_s
+    return H, G, vdir, acc, dir_c, dir_s
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2, vn):
+def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2, frames):
     """Sign-coherent φ'-weighted sums of the face directions in each vertex frame (Eq. 22).
 
     ``dir_c``, ``dir_s`` (m, 3): components of v_t in the frame of each corner's
@@ -432,10 +455,9 @@ def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2, vn):
         else:
             a = rx[p]
             b = ry[p]
-        ax, ay, az, bx, by, bz = tangent_frame(vn[p, 0], vn[p, 1], vn[p, 2])
-        out[p, 0] = a * ax + b * bx
-        out[p, 1] = a * ay + b * by
-        out[p, 2] = a * az + b * bz
+        out[p, 0] = a * frames[p, 0] + b * frames[p, 3]
+        out[p, 1] = a * frames[p, 1] + b * frames[p, 4]
+        out[p, 2] = a * frames[p, 2] + b * frames[p, 5]
     return out
 
 
@@ -472,8 +494,8 @@ def dihedral_sums(V, F, fn, degen):
         for k in range(3):
             s = F[t, (k + 1) % 3]
             d = F[t, (k + 2) % 3]
-            if s == d:
-                continue
+            if s >= d:
+                continue  # each edge once, from its half-edge s -> d with s < d
             mult = 0
             for j in range(start[s], start[s + 1]):
                 if dest[j] == d:
@@ -486,8 +508,8 @@ def dihedral_sums(V, F, fn, degen):
                 if dest[j] == s:
                     twin = half[j]
                     count += 1
-            if count != 1 or twin < 3 * t + k:
-                continue  # not a manifold edge, or already counted from its twin
+            if count != 1:
+                continue  # boundary, non-manifold or inconsistently oriented edge
             t2 = twin // 3
             if degen[t2]:
                 continue

@@ -71,6 +71,8 @@ class MeshGeometry:
     """(n, 3) unit vertex normals ``n_p`` by the chosen rule."""
     projected_tip_angles: np.ndarray
     """(m, 3) ``φ'_tp`` measured in the plane perpendicular to the final ``n_p`` (Eqs. 7–8)."""
+    solid_angles: np.ndarray
+    """(m,) ω_t, solid angle of the three vertex normals (Eq. 3); 0 on degenerate faces."""
     tip_angle_sums: np.ndarray
     """(n,) ``φ_p = Σ φ_tp`` over all incident faces (Eq. 11)."""
     projected_tip_angle_sums: np.ndarray
@@ -244,14 +246,20 @@ def mesh_geometry(
     vn = unit(normal_sum)
     iterations = int(normal_iterations) if normals == "tip" else 0
     for _ in range(iterations):
-        phi_p = np.arctan2(
-            *_k.projected_angle_arguments(v, f, double_area, corner_dots, degenerate, vn)
+        y, x, _, _ = _k.projected_angle_arguments(
+            v, f, double_area, corner_dots, degenerate, vn, False
         )
+        phi_p = np.arctan2(y, x)
+        del y, x
         _, _, normal_sum = _k.angle_sums(f, phi_p, face_normals, degenerate, n, True)
         vn = unit(normal_sum)
-    phi_p = np.arctan2(
-        *_k.projected_angle_arguments(v, f, double_area, corner_dots, degenerate, vn)
+    y, x, num, den = _k.projected_angle_arguments(
+        v, f, double_area, corner_dots, degenerate, vn, True
     )
+    phi_p = np.arctan2(y, x)
+    del y, x
+    solid_angles = 2.0 * np.arctan2(num, den)
+    solid_angles[degenerate] = 0.0
     phi_sums, valid_sums, _ = _k.angle_sums(f, phi_p, face_normals, degenerate, n, False)
     return MeshGeometry(
         vertices=v,
@@ -264,6 +272,7 @@ def mesh_geometry(
         cotangents=cot,
         vertex_normals=vn,
         projected_tip_angles=phi_p,
+        solid_angles=solid_angles,
         tip_angle_sums=tip_sums,
         projected_tip_angle_sums=phi_sums,
         valid_projected_tip_angle_sums=valid_sums,

@@ -37,7 +37,8 @@ def _run_kernel(geom: MeshGeometry, weighting: str) -> dict[str, np.ndarray]:
     umbrella) the plain tip angles stand in (docs/methods.md).
     """
     use_tip = (geom.valid_projected_tip_angle_sums <= 0.0) & geom.has_face
-    H, G, omega, vdir, acc, dir_c, dir_s = _k.face_and_vertex_curvatures(
+    frames = _k.tangent_frames(geom.vertex_normals)
+    H, G, vdir, acc, dir_c, dir_s = _k.face_and_vertex_curvatures(
         geom.vertices,
         geom.faces,
         geom.double_face_areas,
@@ -47,13 +48,15 @@ def _run_kernel(geom: MeshGeometry, weighting: str) -> dict[str, np.ndarray]:
         geom.tip_angles,
         geom.degenerate,
         geom.vertex_normals,
+        frames,
+        geom.solid_angles,
         use_tip,
         weighting == "area",
     )
     return {
         "H": H,
         "G": G,
-        "omega": omega,
+        "omega": geom.solid_angles,
         "direction": vdir,
         "w_sum": acc[:, 0],
         "H_num": acc[:, 1],
@@ -65,6 +68,7 @@ def _run_kernel(geom: MeshGeometry, weighting: str) -> dict[str, np.ndarray]:
         "dir_s": dir_s,
         "c2": np.ascontiguousarray(acc[:, 6]),
         "s2": np.ascontiguousarray(acc[:, 7]),
+        "frames": frames,
     }
 
 
@@ -90,7 +94,7 @@ def _vertex_directions(geom: MeshGeometry, q: dict[str, np.ndarray]) -> np.ndarr
         geom.degenerate,
         q["c2"],
         q["s2"],
-        geom.vertex_normals,
+        q["frames"],
     )
 
 
@@ -160,7 +164,7 @@ def face_curvatures(
         "k1": k1,
         "k2": k2,
         "direction": q["direction"],
-        "omega": q["omega"],
+        "omega": q["omega"].copy(),
         "area": geom.face_areas.copy(),
         "normal": geom.face_normals.copy(),
     }
