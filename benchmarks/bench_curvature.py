@@ -40,13 +40,27 @@ def torus_with_faces(n_faces: int) -> tuple[np.ndarray, np.ndarray]:
     return torus(2 * b, b, jitter=0.2, seed=0)
 
 
-def median_time(fn: Callable[[], object], runs: int) -> float:
-    times = []
+def median_time(fn: Callable[[], object], runs: int) -> tuple[float, float]:
+    """Return the medians of wall-clock and process CPU time of ``runs`` calls."""
+    wall, cpu = [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall), statistics.median(cpu)
+
+
+def interleaved(a: Callable[[], object], b: Callable[[], object], runs: int) -> list[float]:
+    """Alternate ``a`` and ``b``; return medians ``[a_wall, a_cpu, b_wall, b_cpu]``."""
+    samples: list[list[float]] = [[], [], [], []]
+    for _ in range(runs):
+        for j, fn in enumerate((a, b)):
+            t0, c0 = time.perf_counter(), time.process_time()
+            fn()
+            samples[2 * j].append(time.perf_counter() - t0)
+            samples[2 * j + 1].append(time.process_time() - c0)
+    return [statistics.median(x) for x in samples]
 
 
 def vtk_polydata(v: np.ndarray, f: np.ndarray) -> object:
@@ -169,7 +183,7 @@ def bench_size(n_faces: int, args: argparse.Namespace) -> None:
     v, f = torus_with_faces(n_faces)
     m = len(f)
     print(f"\n=== torus, {m} faces, {len(v)} vertices (median of {args.runs}) ===")
-    rows: dict[str, float] = {}
+    rows: dict[str, tuple[float, float]] = {}
     rows["mesh_geometry (shared)"] = median_time(lambda: mesh_geometry(v, f), args.runs)
     for method in METHODS:
 
@@ -182,10 +196,12 @@ def bench_size(n_faces: int, args: argparse.Namespace) -> None:
     )
     ours = rows["curvatures(...) all methods + directions"]
     reference = None
+    headline = None
     try:
         poly = vtk_polydata(v, f)
         reference = median_time(lambda: vtk_mean_gaussian(poly), args.runs)
         rows["VTK vtkCurvatures mean + Gaussian"] = reference
+        headline = interleaved(lambda: curvatures(v, f), lambda: vtk_mean_gaussian(poly), args.runs)
     except ImportError:
         print("  (vtk not installed)")
     try:
@@ -213,12 +229,17 @@ def bench_size(n_faces: int, args: argparse.Namespace) -> None:
         except ImportError:
             print("  (trimesh not installed)")
     width = max(len(k) for k in rows)
-    print(f"  {'':{width}}   time [s]   / VTK   / ours")
-    for name, seconds in rows.items():
-        vs_vtk = f"{seconds / reference:6.2f}" if reference else "     -"
-        print(f"  {name:{width}}   {seconds:8.4f}  {vs_vtk}  {seconds / ours:6.2f}")
-    if reference:
-        print(f"  --> curvatures(all) / VTK(mean+Gaussian) = {ours / reference:.2f}")
+    print(f"  {'':{width}}   wall [s]    cpu [s]  wall/VTK  wall/ours")
+    for name, (wall, cpu) in rows.items():
+        vs_vtk = f"{wall / reference[0]:8.2f}" if reference else "       -"
+        print(f"  {name:{width}}   {wall:8.4f}  {cpu:8.4f}  {vs_vtk}  {wall / ours[0]:8.2f}")
+    if headline:
+        w_ours, c_ours, w_vtk, c_vtk = headline
+        print(
+            f"  --> interleaved, median of {args.runs}: curvatures(all) {w_ours:.3f} s wall"
+            f" / {c_ours:.3f} s cpu; VTK mean+Gaussian {w_vtk:.3f} s wall / {c_vtk:.3f} s cpu;"
+            f" ratio {w_ours / w_vtk:.2f} (wall), {c_ours / c_vtk:.2f} (cpu)"
+        )
     if not args.no_memory:
         out = subprocess.run(
             [sys.executable, __file__, "--memory-child", str(n_faces)],
