@@ -1,4 +1,4 @@
-"""Invariances of the curvature engine (issue 2): rigid motion, relabelling, scaling, orientation."""
+"""Invariances of the curvature engine (issue 2): rigid motion, relabelling, scaling, flips."""
 
 from __future__ import annotations
 
