@@ -152,11 +152,12 @@ def _sphere_h_error(mode: str, spacing) -> tuple[float, float]:
     return float(np.sqrt(np.mean(relative**2))), float(median)
 
 
-def test_sdf_gauss_beats_the_ball_measure_on_the_sphere():
+@pytest.mark.parametrize("mode", ["sdf_gauss", "sdf_gauss_spicules"])
+def test_smoothing_beats_the_ball_measure_on_the_sphere(mode):
     """Targets of issue 7 (trimesh ball measure at r = 4h: 16% at 1 mm, 38% at 0.48×0.48×2.75)."""
-    rmse_iso, median_iso = _sphere_h_error("sdf_gauss", (1.0, 1.0, 1.0))
-    rmse_aniso, median_aniso = _sphere_h_error("sdf_gauss", (0.48, 0.48, 2.75))
-    # Measured: 7.3% / 9.6%, area-weighted medians 3.5% / 5.3%.
+    rmse_iso, median_iso = _sphere_h_error(mode, (1.0, 1.0, 1.0))
+    rmse_aniso, median_aniso = _sphere_h_error(mode, (0.48, 0.48, 2.75))
+    # Measured (this mask): 8.1% / 9.4%, area-weighted medians 3.5% / 5.2%.
     assert rmse_iso < 0.10
     assert rmse_aniso < 0.15
     assert median_iso < 0.05 and median_aniso < 0.07
@@ -165,7 +166,7 @@ def test_sdf_gauss_beats_the_ball_measure_on_the_sphere():
 
 
 @pytest.mark.parametrize("spacing", [(1.0, 1.0, 1.0), (0.48, 0.48, 2.75)])
-def test_spicule_survives_detail_mode_but_not_plain_smoothing(spacing):
+def test_spicule_survives_spicule_modes_but_not_plain_smoothing(spacing):
     from lesioncurv import curvatures
 
     mask, direction, radius = _spiculated(spacing)
@@ -180,10 +181,13 @@ def test_spicule_survives_detail_mode_but_not_plain_smoothing(spacing):
 
     reach_raw, _ = tip("raw")
     reach_detail, h_detail = tip("sdf_gauss_detail")
+    reach_spicules, h_spicules = tip("sdf_gauss_spicules")
     reach_smooth, _ = tip("sdf_gauss")
-    assert reach_raw > radius + 4
+    assert reach_raw > radius + 4  # measured 12.8 / 13.4 mm (the tip is below a voxel wide)
+    assert reach_spicules > reach_raw - 0.5  # measured 12.8 / 13.1 mm
+    assert h_spicules > 5 * 0.125  # the tip is far more curved than the 8 mm body
     assert reach_detail > radius + 2  # measured 10.2 (1 mm) and 12.7 mm (anisotropic)
-    assert h_detail > 5 * 0.125  # the tip is far more curved than the 8 mm body
+    assert h_detail > 5 * 0.125
     assert reach_smooth < radius + 0.5  # sigma = 3 mm erases a 2 mm wide spicule
 
 

@@ -150,6 +150,8 @@ def _sdf_gauss(
     shrinkage_correction: float,
     fine_spacing_mm: float,
     detail_margin: float = 0.0,
+    thin_width_mm: float = 0.0,
+    min_length_mm: float = 0.0,
     interpolation_order: float,
     node_clearance: float,
     relax_iterations: float,
@@ -178,6 +180,14 @@ def _sdf_gauss(
             smoothed = smoothed - shrinkage_correction * 0.5 * sigma**2 * laplacian
         if detail_margin > 0:
             smoothed = _keep_detail(smoothed, fine, spacing, fine_spacing, detail_margin)
+        if thin_width_mm > 0:
+            length = _auto(min_length_mm, max(2.0, 1.5 * float(spacing.max())))
+            thin = _thin_protrusions(padded, spacing, width=thin_width_mm, min_length=length)
+            if thin.any():
+                # The protrusions' own distance, unsmoothed, united with the body.
+                distance = signed_distance(thin, spacing)
+                detail = upsample(distance, factors, order=int(interpolation_order))
+                smoothed = np.maximum(smoothed, detail)
         return smoothed
 
     mesh = _level_set_mesh(
@@ -191,6 +201,38 @@ def _sdf_gauss(
         shape_field=smooth,
     )
     return mesh[0], mesh[1], {**mesh[2], "sigma_mm": float(sigma)}
+
+
+def _thin_protrusions(
+    region: np.ndarray, spacing: np.ndarray, *, width: float, min_length: float
+) -> np.ndarray:
+    """Return the voxels of protrusions thinner than ``width`` and longer than ``min_length`` (mm).
+
+    A morphological top-hat with an exact anisotropic ball (both steps by
+    Euclidean distance transforms with ``sampling=spacing``): the opening of
+    radius ``width / 2`` keeps the body; what it removes is thin. Of that, only
+    connected pieces reaching at least ``min_length`` beyond the opened body
+    count as spicules — the staircase corners a smooth body leaves are shorter.
+    The kept pieces are grown ``width / 2`` into the body so that they overlap
+    the smoothed body they will be united with.
+    """
+    radius = 0.5 * width
+    depth = ndimage.distance_transform_edt(region, sampling=spacing)
+    core = depth > radius
+    if not core.any():
+        return np.zeros_like(region)
+    opened = (ndimage.distance_transform_edt(~core, sampling=spacing) <= radius) & region
+    thin = region & ~opened
+    numbered, count = ndimage.label(thin, structure=np.ones((3, 3, 3), dtype=bool))
+    if count == 0:
+        return thin
+    reach = ndimage.distance_transform_edt(~opened, sampling=spacing)
+    longest = np.asarray(ndimage.maximum(reach, labels=numbered, index=np.arange(1, count + 1)))
+    kept = np.isin(numbered, 1 + np.flatnonzero(longest >= min_length))
+    if not kept.any():
+        return kept
+    near = ndimage.distance_transform_edt(~kept, sampling=spacing) <= radius
+    return kept | (near & region)
 
 
 def _keep_detail(
@@ -275,6 +317,19 @@ SURFACE_MODES: dict[str, SurfaceMode] = {
             "sigma_mm": 3.0,
             "shrinkage_correction": 1.0,
             "detail_margin": 1.25,
+            **_LEVEL_SET_DEFAULTS,
+        },
+    ),
+    "sdf_gauss_spicules": SurfaceMode(
+        name="sdf_gauss_spicules",
+        summary="sdf_gauss united with the unsmoothed distance of thin protrusions "
+        "(top-hat narrower than thin_width_mm, longer than min_length_mm)",
+        build=_sdf_gauss,
+        defaults={
+            "sigma_mm": 3.0,
+            "shrinkage_correction": 1.0,
+            "thin_width_mm": 3.0,
+            "min_length_mm": 0.0,
             **_LEVEL_SET_DEFAULTS,
         },
     ),
