@@ -8,6 +8,7 @@ import pytest
 from test_batch_support import FAKE_COLUMNS, fake_extract, make_cases, read_rows
 
 from lesioncurv.batch import BatchError, read_cases_csv, run_batch
+from lesioncurv.batch.dask_backend import case_worker_count
 
 distributed = pytest.importorskip("distributed")
 
@@ -42,14 +43,11 @@ def test_dask_output_equals_serial_with_isolated_failures(cluster, tmp_path):
     errors = [row["error"] for row in read_rows(tmp_path / "dask.csv") if row["error"]]
     assert any(e.startswith("WorkerCrashed: worker process died") for e in errors)
     assert any(e.startswith("Timeout: ") for e in errors)
-    # the crash cost a child process, not a Dask worker
+    # the crash cost a child process, not a Dask worker; the batch's children are closed
     assert len(cluster.scheduler_info["workers"]) == 2
     with distributed.Client(cluster.scheduler_address) as client:
-        from lesioncurv.batch.dask_backend import _children
-
-        assert client.run(lambda: len(_children)) == {
-            w: 0 for w in client.scheduler_info()["workers"]
-        }
+        counts = client.run(case_worker_count)
+    assert sorted(counts.values()) == [0, 0]
 
 
 def test_dask_resume_skips_finished_cases(cluster, tmp_path):

@@ -20,7 +20,7 @@ from lesioncurv.batch.cases import Case
 from lesioncurv.batch.errors import BatchError
 from lesioncurv.batch.worker import CaseResult, CaseWorker, WorkerSettings
 
-__all__ = ["close_case_workers", "run_case_on_dask_worker", "run_on_dask"]
+__all__ = ["case_worker_count", "close_case_workers", "run_case_on_dask_worker", "run_on_dask"]
 
 #: Seconds a child of another batch may sit idle on a Dask worker before it is
 #: closed (its driver may have been killed before it could clean up).
@@ -60,6 +60,12 @@ def run_case_on_dask_worker(case: Case, settings: WorkerSettings, token: str) ->
     for old in retired:
         old.close()
     return worker.run(case)
+
+
+def case_worker_count() -> int:
+    """Return how many child processes this Dask worker keeps for batches (diagnostics)."""
+    with _children_lock:
+        return len(_children)
 
 
 def close_case_workers(token: str) -> int:
