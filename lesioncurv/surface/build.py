@@ -24,6 +24,33 @@ _CONNECTIVITY_NEIGHBOURS = {1: 6, 2: 18, 3: 26}
 _MAX_LABEL_FOR_FIND_OBJECTS = 1 << 16
 
 
+def _find_objects(labels: np.ndarray, max_label: int = 0) -> list[tuple[slice, ...] | None]:
+    """Return ``ndimage.find_objects(labels)``, computed in the array's memory order.
+
+    find_objects is an order of magnitude slower on views whose memory order is
+    not C order (SimpleITK arrays transposed to (i, j, k), flipped canonical
+    views), so it runs on the permuted/flipped view that is C-ordered in
+    memory and the boxes are mapped back: no copy of the volume either way.
+    """
+    flipped = [stride < 0 for stride in labels.strides]
+    unflipped = labels[tuple(slice(None, None, -1) if f else slice(None) for f in flipped)]
+    order = np.argsort([-abs(stride) for stride in labels.strides], kind="stable")
+    view_axis_of = np.argsort(order)  # original axis a is axis view_axis_of[a] of the view
+    boxes = ndimage.find_objects(unflipped.transpose(order), max_label=max_label)
+
+    def original(box: tuple[slice, ...] | None) -> tuple[slice, ...] | None:
+        if box is None:
+            return None
+        result = []
+        for axis, size in enumerate(labels.shape):
+            piece = box[view_axis_of[axis]]
+            start, stop = int(piece.start), int(piece.stop)
+            result.append(slice(size - stop, size - start) if flipped[axis] else slice(start, stop))
+        return tuple(result)
+
+    return [original(box) for box in boxes]
+
+
 def _label_boxes(
     labels: np.ndarray, wanted: int | None, source: str
 ) -> dict[int, tuple[slice, ...]]:
@@ -33,9 +60,8 @@ def _label_boxes(
         raise LabelError(_absent_message(wanted, labels, source))
     if largest == 0:
         raise LabelError(f"{source}: mask is empty (no nonzero label)")
-    # find_objects walks strided views (the canonical view) without copying.
     if wanted is not None and wanted <= _MAX_LABEL_FOR_FIND_OBJECTS:
-        box = ndimage.find_objects(labels, max_label=wanted)[wanted - 1]
+        box = _find_objects(labels, max_label=wanted)[wanted - 1]
         if box is None:
             raise LabelError(_absent_message(wanted, labels, source))
         return {wanted: box}
@@ -45,7 +71,7 @@ def _label_boxes(
             raise LabelError(_absent_message(wanted, labels, source))
         return {wanted: tuple(slice(int(i.min()), int(i.max()) + 1) for i in index)}
     if largest <= _MAX_LABEL_FOR_FIND_OBJECTS:
-        boxes = ndimage.find_objects(labels)
+        boxes = _find_objects(labels)
         return {value + 1: box for value, box in enumerate(boxes) if box is not None}
     result = {}
     for value in np.unique(labels):
