@@ -175,3 +175,29 @@ def test_killed_worker_is_an_error_row_then_resumes(tmp_path):
     assert rerun.returncode == 0, stderr
     assert f"1 ok, 0 failed, {len(names) - 1} skipped" in stdout
     assert read_rows(output) == read_rows(clean)
+
+
+def test_worker_busy_with_a_long_case_exits_when_the_batch_is_killed(tmp_path):
+    cases_csv = make_cases(tmp_path / "cases", ["a_pidfile.nii", "b.nii"])
+    pid_file, hold_file = (
+        tmp_path / "cases" / "a_pidfile.pid",
+        tmp_path / "cases" / "a_pidfile.hold",
+    )
+    hold_file.write_bytes(b"")  # the case would run for ever
+    process = start_batch(cases_csv, tmp_path / "features.csv")
+    try:
+        for _ in range(1200):
+            if pid_file.exists() and pid_file.read_text():
+                break
+            assert process.poll() is None, process.communicate()
+            time.sleep(0.05)
+        busy = int(pid_file.read_text())
+        process.kill()
+        process.communicate(timeout=60)
+        for _ in range(100):
+            if gone(busy):
+                break
+            time.sleep(0.05)
+        assert gone(busy), "a worker outlived its killed batch"
+    finally:
+        hold_file.unlink()
