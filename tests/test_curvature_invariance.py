@@ -165,7 +165,10 @@ def test_area_weighting_differs_only_in_transfer() -> None:
 
 # ----------------------------------------------------------------- property-based
 
-_settings = settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomize: the same examples on every CI run (400 random ones passed when written)
+_settings = settings(
+    max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 
 
 @_settings
