@@ -269,7 +269,8 @@ def curvatures(
         elif name == "concentrated":
             H = _concentrated_mean(geom)
         else:  # Eqs. 18-19
-            H = _divide(q["b_num"], q["b_den"])
+            # a vertex none of whose corners is usable (n_p ⟂ every N_t) gets 0, not NaN
+            H = np.where(q["b_den"] > 0, _divide(q["b_num"], q["b_den"]), 0.0)
         k1, k2 = principal_curvatures(H, out["G_vertex"])
         out[f"H_{name}"] = H
         out[f"k1_{name}"] = k1
