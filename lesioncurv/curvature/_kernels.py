@@ -110,6 +110,20 @@ def face_basics(V, F, tol, rule):
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
+def add_angle_normals(F, angles, fn, degen, normal_sum):
+    """Add ``a_tp n_t`` of the non-degenerate faces to ``normal_sum`` (n, 3) in place."""
+    for t in range(F.shape[0]):
+        if degen[t]:
+            continue
+        for k in range(3):
+            p = F[t, k]
+            a = angles[t, k]
+            normal_sum[p, 0] += a * fn[t, 0]
+            normal_sum[p, 1] += a * fn[t, 1]
+            normal_sum[p, 2] += a * fn[t, 2]
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def first_face_normals(F, fn, degen, n):
     """Per vertex, the unit normal of its lowest-numbered non-degenerate face (else 0)."""
     out = np.zeros((n, 3))

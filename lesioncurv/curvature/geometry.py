@@ -39,6 +39,9 @@ NORMAL_RULES = ("tip", "angle", "area", "max")
 #: corners coincide. See docs/methods.md, "Degenerate meshes".
 DEGENERATE_TOLERANCE = 1e-12
 
+# faces per block of the projected-angle passes (atan2 arguments ≈ 3.5 MiB, kept in cache)
+_BLOCK = 65536
+
 
 @dataclass(frozen=True, eq=False)
 class MeshGeometry:
@@ -246,19 +249,28 @@ def mesh_geometry(
     vn = unit(normal_sum)
     iterations = int(normal_iterations) if normals == "tip" else 0
     for _ in range(iterations):
-        y, x, _, _ = _k.projected_angle_arguments(
-            v, f, double_area, corner_dots, degenerate, vn, False
-        )
-        phi_p = np.arctan2(y, x)
-        del y, x
-        _, _, normal_sum = _k.angle_sums(f, phi_p, face_normals, degenerate, n, True)
+        # in blocks of faces, so that the atan2 arguments stay in cache (the
+        # angles themselves are not kept: only their normal sums are needed)
+        normal_sum = np.zeros((n, 3))
+        for start in range(0, f.shape[0], _BLOCK):
+            block = slice(start, start + _BLOCK)
+            y, x, _, _ = _k.projected_angle_arguments(
+                v, f[block], double_area[block], corner_dots[block], degenerate[block], vn, False
+            )
+            _k.add_angle_normals(
+                f[block], np.arctan2(y, x), face_normals[block], degenerate[block], normal_sum
+            )
         vn = unit(normal_sum)
-    y, x, num, den = _k.projected_angle_arguments(
-        v, f, double_area, corner_dots, degenerate, vn, True
-    )
-    phi_p = np.arctan2(y, x)
-    del y, x
-    solid_angles = 2.0 * np.arctan2(num, den)
+    phi_p = np.empty((f.shape[0], 3))
+    solid_angles = np.empty(f.shape[0])
+    for start in range(0, f.shape[0], _BLOCK):
+        block = slice(start, start + _BLOCK)
+        y, x, num, den = _k.projected_angle_arguments(
+            v, f[block], double_area[block], corner_dots[block], degenerate[block], vn, True
+        )
+        np.arctan2(y, x, out=phi_p[block])
+        np.arctan2(num, den, out=solid_angles[block])
+    solid_angles *= 2.0
     solid_angles[degenerate] = 0.0
     phi_sums, valid_sums, _ = _k.angle_sums(f, phi_p, face_normals, degenerate, n, False)
     return MeshGeometry(
