@@ -16,8 +16,8 @@ this process.
 
 Part (b) writes one 512 × 512 × 300 mask (0.7 × 0.7 × 1.5 mm) holding a
 1-litre ellipsoid (about 1.4 million voxels, an organ) and runs it through
-``run_batch`` in a fresh interpreter; the peak resident memory of the worker
-process that ran the case is read with ``resource.getrusage(RUSAGE_CHILDREN)``.
+``run_batch`` in a fresh interpreter; the worker reports its own peak resident
+memory (``VmHWM`` of ``/proc/self/status``) in an extra column.
 
 Other engineers may share the 2 cores: the load average is printed beside each
 figure; take the final numbers on a quiet machine.
@@ -208,17 +208,51 @@ def throughput(folder: Path, count: int, *, with_dask: bool, overhead: bool) -> 
             print(f"    Dask / jobs=1: wall {rate / one:.2f}x, steady {steady / one_steady:.2f}x")
 
 
+PEAK_COLUMN = "worker_peak_rss_kib"
+
+
+def peak_rss_kib() -> int:
+    """Return this process's peak resident memory in KiB.
+
+    ``VmHWM`` belongs to the process's own address space; ``ru_maxrss`` is
+    kept across ``exec`` and so may include the memory of the parent that
+    forked it, hence only the fallback where ``/proc`` is missing.
+    """
+    try:
+        with open("/proc/self/status") as handle:
+            for line in handle:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+
+def extract_with_peak_rss(mask, *, label=None, config=None, image=None, case_id=None):
+    """Return ``extract``'s rows with the worker's peak resident memory added to each."""
+    from lesioncurv.rows import extract
+
+    rows = extract(mask, label=label, config=config, image=image, case_id=case_id)
+    peak = peak_rss_kib()
+    return [{**row, PEAK_COLUMN: peak} for row in rows]
+
+
 BIG_CHILD = """
-import json, resource, sys, time
+import csv, json, sys, time
 sys.path[:0] = {paths!r}
+import bench_batch
 from lesioncurv.batch import Case, run_batch
+from lesioncurv.rows import row_columns
 started = time.perf_counter()
-summary = run_batch([Case("organ", {mask!r})], {output!r}, jobs=1, progress=False, resume=False)
+summary = run_batch([Case("organ", {mask!r})], {output!r}, jobs=1, progress=False, resume=False,
+                    case_function=bench_batch.extract_with_peak_rss,
+                    columns=[*row_columns(None), bench_batch.PEAK_COLUMN])
 seconds = time.perf_counter() - started
-worker_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-driver_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({{"ok": summary.ok, "seconds": seconds, "worker_kib": worker_kib,
-                  "driver_kib": driver_kib}}))
+with open({output!r}, newline="") as handle:
+    row = next(csv.DictReader(handle))
+print(json.dumps({{"ok": summary.ok, "seconds": seconds, "case_seconds": float(row["elapsed_s"]),
+                  "worker_kib": int(row[bench_batch.PEAK_COLUMN]),
+                  "driver_kib": bench_batch.peak_rss_kib(), "faces": row.get("raw_n_faces")}}))
 """
 
 
@@ -240,7 +274,9 @@ def big_volume(folder: Path) -> None:
         f"{time.perf_counter() - started:.1f} s"
     )
     script = BIG_CHILD.format(
-        paths=[str(REPOSITORY)], mask=str(mask), output=str(folder / "organ.csv")
+        paths=[str(REPOSITORY), str(Path(__file__).resolve().parent)],
+        mask=str(mask),
+        output=str(folder / "organ.csv"),
     )
     finished = subprocess.run(
         [sys.executable, "-c", script], capture_output=True, text=True, check=True
@@ -250,8 +286,9 @@ def big_volume(folder: Path) -> None:
     volume_mib = np.prod(BIG_SHAPE) / 2**20
     worker_mib, driver_mib = result["worker_kib"] / 1024, result["driver_kib"] / 1024
     print(
-        f"    run_batch on it: {result['seconds']:.1f} s; peak RSS of the worker process "
-        f"{worker_mib:.0f} MiB, of the driver {driver_mib:.0f} MiB ({load()})"
+        f"    run_batch on it: {result['seconds']:.1f} s ({result['case_seconds']:.1f} s in the "
+        f"case, {result['faces']} faces); peak RSS of the worker process {worker_mib:.0f} MiB, "
+        f"of the driver {driver_mib:.0f} MiB ({load()})"
     )
     print(
         f"    (the volume alone is {volume_mib:.0f} MiB as uint8, "
@@ -275,10 +312,7 @@ def main() -> None:
             )
         if not args.skip_big:
             big_volume(Path(folder))
-    print(
-        f"peak RSS of this benchmark process: "
-        f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB"
-    )
+    print(f"peak RSS of this benchmark process: {peak_rss_kib() / 1024:.0f} MiB")
 
 
 if __name__ == "__main__":
