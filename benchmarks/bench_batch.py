@@ -22,7 +22,9 @@ memory (``VmHWM`` of ``/proc/self/status``) in an extra column.
 Other engineers may share the 2 cores: the load average is printed beside each
 figure; take the final numbers on a quiet machine.
 
-Run: ``python benchmarks/bench_batch.py [--cases 200] [--skip-dask] [--skip-big]``.
+Run: ``python benchmarks/bench_batch.py [--cases 200] [--repeats 3] [--overhead]
+[--skip-dask] [--skip-big]``; with ``--repeats`` the best run of each
+configuration is shown.
 """
 
 from __future__ import annotations
@@ -127,18 +129,27 @@ def finish_times(log_file: Path) -> list[float]:
     return times
 
 
+#: Runs of each configuration; the best is reported (other users' load only slows runs down).
+REPEATS = 1
+
+
 def timed_batch(cases, output: Path, **options) -> tuple[float, float]:
-    """Return (wall cases/s, steady cases/s) of one fresh batch run."""
+    """Return the best (wall cases/s, steady cases/s) of REPEATS fresh batch runs."""
     from lesioncurv.batch import run_batch
 
     log_file = Path(f"{output}.log")
-    for leftover in (output, Path(f"{output}.batch.json"), log_file):
-        leftover.unlink(missing_ok=True)
-    summary = run_batch(cases, output, progress=False, resume=False, log_file=log_file, **options)
-    assert summary.failed == 0, f"{summary.failed} cases failed"
-    finished = finish_times(log_file)
-    steady = (len(finished) - 1) / (finished[-1] - finished[0])
-    return len(cases) / summary.elapsed, steady
+    walls, steadies = [], []
+    for _ in range(REPEATS):
+        for leftover in (output, Path(f"{output}.batch.json"), log_file):
+            leftover.unlink(missing_ok=True)
+        summary = run_batch(
+            cases, output, progress=False, resume=False, log_file=log_file, **options
+        )
+        assert summary.failed == 0, f"{summary.failed} cases failed"
+        finished = finish_times(log_file)
+        walls.append(len(cases) / summary.elapsed)
+        steadies.append((len(finished) - 1) / (finished[-1] - finished[0]))
+    return max(walls), max(steadies)
 
 
 def throughput(folder: Path, count: int, *, with_dask: bool, overhead: bool) -> None:
@@ -303,7 +314,10 @@ def main() -> None:
     parser.add_argument("--skip-big", action="store_true")
     parser.add_argument("--skip-small", action="store_true")
     parser.add_argument("--overhead", action="store_true", help="also time a no-op case function")
+    parser.add_argument("--repeats", type=int, default=1, help="runs per configuration (best)")
     args = parser.parse_args()
+    global REPEATS
+    REPEATS = args.repeats
     print(f"{os.cpu_count()} cores, {load()}, Python {sys.version.split()[0]}")
     with tempfile.TemporaryDirectory(prefix="bench_batch_") as folder:
         if not args.skip_small:
