@@ -78,6 +78,7 @@ MODES: tuple[str, ...] = (
     "sdf_gauss_spicules",
     "taubin",
 )
+SPACING_NAMES = {f"s{i}": "×".join(f"{v:g}" for v in sp) + " mm" for i, sp in enumerate(SPACINGS)}
 N_POSES = 3
 THRESHOLD = 0.9
 
@@ -315,7 +316,8 @@ def summary_markdown(
     agreement.append(f"| IBSI `shape_*` | {frac(shape_values)} | {frac(shape_a)} |")
     return "\n".join(
         [
-            f"n = {n} subjects × k = {k} raters; extraction took {seconds:.0f} s.",
+            f"n = {n} subjects × k = {k} raters; "
+            + (f"extraction took {seconds:.0f} s." if seconds >= 1 else "rows from the cache."),
             "",
             "Fraction of descriptors with ICC(3,1) ≥ 0.9 (number of descriptors with a defined ICC "
             "in brackets), by surface mode and curvature method (`mesh`: the surface's "
@@ -332,6 +334,35 @@ def summary_markdown(
             *agreement,
         ]
     )
+
+
+def pose_only_markdown(
+    rows: Sequence[dict[str, Any]], columns: Sequence[str], modes: Sequence[str]
+) -> str:
+    """Return the fraction with ICC(3,1) >= 0.9 when the raters are the poses of one spacing."""
+    spacings = sorted({r["rater"].split("_")[0] for r in rows})
+    lines = [
+        "Pose and offset only: raters = the 3 poses at one spacing (fraction of "
+        "descriptors with ICC(3,1) ≥ 0.9):",
+        "",
+        "| surface | " + " | ".join(f"{SPACING_NAMES.get(s, s)}" for s in spacings) + " |",
+        "|---|" + "---|" * len(spacings),
+    ]
+    per_spacing = {
+        s: icc_table([r for r in rows if r["rater"].startswith(f"{s}_")], columns) for s in spacings
+    }
+    for mode in [*modes, "shape"]:
+        cells = []
+        for s in spacings:
+            values = [
+                v[0]
+                for c, v in per_spacing[s].items()
+                if _group(c, modes)[0] == mode and np.isfinite(v[0])
+            ]
+            cells.append(f"{np.mean([v >= THRESHOLD for v in values]):.2f}" if values else "—")
+        name = "IBSI `shape_*`" if mode == "shape" else f"`{mode}`"
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -364,10 +395,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         writer.writerow(["column", "icc"])
         for column in columns:
             value = iccs[column][0]
-            writer.writerow([column, f"{value:.4f}" if np.isfinite(value) else "nan"])
+            text = f"{value:.4f}" if np.isfinite(value) else "nan"
+            writer.writerow([column, "0.0000" if text == "-0.0000" else text])
     n = len({r["subject"] for r in rows})
     k = len({r["rater"] for r in rows})
     text = summary_markdown(iccs, args.modes, n=n, k=k, seconds=seconds)
+    text += "\n\n" + pose_only_markdown(rows, columns, args.modes)
     Path(args.summary).parent.mkdir(parents=True, exist_ok=True)
     Path(args.summary).write_text(text + "\n")
     print(text)
