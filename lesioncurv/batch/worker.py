@@ -156,10 +156,15 @@ def _signal_name(number: int) -> str:
         return f"signal {number}"
 
 
+def _frame(message: Any) -> bytes:
+    """Return one message pickled, with its length in front."""
+    payload = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+    return _FRAME_HEADER.pack(len(payload)) + payload
+
+
 def _write_frame(stream: IO[bytes], message: Any) -> None:
     """Send one pickled message with its length in front."""
-    payload = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
-    stream.write(_FRAME_HEADER.pack(len(payload)) + payload)
+    stream.write(_frame(message))
     stream.flush()
 
 
@@ -226,6 +231,19 @@ class CaseWorker:
     def _start_once(self) -> str:
         """Start one child; return "" when it is ready, else why it died."""
         self.kill()
+        init = {
+            "config": self.settings.config,
+            "case_function": self.settings.case_function,
+            "memory_limit": self.settings.memory_limit,
+            "rlimit_fallback": not _can_watch_memory(),
+        }
+        try:
+            init_frame = _frame(("init", init))
+        except (pickle.PicklingError, AttributeError, TypeError) as error:
+            raise BatchError(
+                f"case function {self.settings.case_function!r} cannot be sent to a worker "
+                f"process: it must be a module-level function ({error})"
+            ) from error
         if self.settings.stderr_path is not None and self._stderr is None:
             self._stderr = open(self.settings.stderr_path, "ab")
         command = [sys.executable, "-c", _BOOTSTRAP.format(path=list(sys.path))]
@@ -239,25 +257,14 @@ class CaseWorker:
             close_fds=True,
         )
         self._buffer.clear()
-        init = {
-            "config": self.settings.config,
-            "case_function": self.settings.case_function,
-            "memory_limit": self.settings.memory_limit,
-            "rlimit_fallback": not _can_watch_memory(),
-        }
         try:
             assert self._process.stdin is not None
-            _write_frame(self._process.stdin, ("init", init))
+            self._process.stdin.write(init_frame)
+            self._process.stdin.flush()
         except (BrokenPipeError, ConnectionResetError) as error:
             reason = self._death_reason(None)
             self.kill()
             return f"{reason}: {error}"
-        except (pickle.PicklingError, AttributeError, TypeError) as error:
-            self.kill()
-            raise BatchError(
-                f"case function {self.settings.case_function!r} cannot be sent to a worker "
-                f"process: it must be a module-level function ({error})"
-            ) from error
         reply = self._wait_for_message(time.monotonic() + _STARTUP_TIMEOUT, memory_limit=None)
         if isinstance(reply, tuple) and reply and reply[0] == "ready":
             return ""
