@@ -211,3 +211,19 @@ def test_no_nan_on_tiny_triangles() -> None:
     for weighting in ("paper", "area"):
         c = curvatures(v2, f, weighting=weighting)
         _finite_where_faces(c, np.ones(len(v2), dtype=bool))
+
+
+def test_geometry_edges_and_incidence() -> None:
+    from lesioncurv.curvature import mesh_geometry
+
+    v, f = meshes.icosphere(1)
+    g = mesh_geometry(v, f)
+    a, b, c = (v[f[:, k]] for k in range(3))
+    np.testing.assert_array_equal(g.edges[:, 0], c - b)
+    np.testing.assert_array_equal(g.edges[:, 2], b - a)
+    np.testing.assert_allclose(g.face_cross, np.cross(b - a, c - a), atol=1e-14)
+    inc = g.vertex_face_incidence()
+    assert inc.shape == (len(v), len(f))
+    np.testing.assert_array_equal(np.asarray(inc.sum(axis=0)).ravel(), 3.0)
+    np.testing.assert_allclose(inc @ g.face_areas / 3.0, g.vertex_areas)
+    np.testing.assert_allclose(g.cotangents * g.double_face_areas[:, None], g.corner_dots)

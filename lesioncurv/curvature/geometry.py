@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from lesioncurv.curvature import _kernels as _k
 from lesioncurv.errors import MeshError
@@ -112,6 +113,21 @@ class MeshGeometry:
     def n_faces(self) -> int:
         """Number of faces ``m``."""
         return int(self.faces.shape[0])
+
+    @property
+    def edges(self) -> np.ndarray:
+        """(m, 3, 3) edge opposite each corner, ``E_k = x_{k+2} − x_{k+1}`` (computed on demand;
+        the kernels gather vertices instead of storing it)."""
+        corners = self.vertices[self.faces]
+        return corners[:, [2, 0, 1]] - corners[:, [1, 2, 0]]
+
+    def vertex_face_incidence(self) -> sp.csr_matrix:
+        """Return the (n, m) sparse vertex–face incidence matrix (1 where vertex p is in face t)."""
+        m = self.n_faces
+        rows = self.faces.reshape(-1)
+        cols = np.repeat(np.arange(m), 3)
+        data = np.ones(3 * m)
+        return sp.csr_matrix((data, (rows, cols)), shape=(self.n_vertices, m))
 
     @property
     def corner_vertices(self) -> np.ndarray:
