@@ -4,11 +4,18 @@ Data flow (each stage imports only earlier ones)::
 
     read_mask -> surface_from_mask -> curvatures -> descriptors -> extract (rows)
               -> batch / command line / report
+
+The public names below are imported on first use, so that ``import lesioncurv``
+and the command line's ``--help`` do not pay for scipy, scikit-image and the
+compiled curvature kernels until they are needed.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from lesioncurv._version import __version__
-from lesioncurv.config import load_config
-from lesioncurv.curvature import curvatures, face_curvatures
 from lesioncurv.errors import (
     ConfigError,
     LabelError,
@@ -20,9 +27,28 @@ from lesioncurv.errors import (
     MaskValueError,
     MeshError,
 )
-from lesioncurv.read import Mask, check_same_geometry, read_mask
-from lesioncurv.rows import extract, row_columns
-from lesioncurv.surface import DEFAULT_SURFACE_MODE, SURFACE_MODES, Surface, surface_from_mask
+
+if TYPE_CHECKING:
+    from lesioncurv.config import load_config
+    from lesioncurv.curvature import curvatures, face_curvatures
+    from lesioncurv.read import Mask, check_same_geometry, read_mask
+    from lesioncurv.rows import extract, row_columns
+    from lesioncurv.surface import DEFAULT_SURFACE_MODE, SURFACE_MODES, Surface, surface_from_mask
+
+_LAZY_NAMES: dict[str, str] = {
+    "load_config": "lesioncurv.config",
+    "curvatures": "lesioncurv.curvature",
+    "face_curvatures": "lesioncurv.curvature",
+    "Mask": "lesioncurv.read",
+    "check_same_geometry": "lesioncurv.read",
+    "read_mask": "lesioncurv.read",
+    "extract": "lesioncurv.rows",
+    "row_columns": "lesioncurv.rows",
+    "DEFAULT_SURFACE_MODE": "lesioncurv.surface",
+    "SURFACE_MODES": "lesioncurv.surface",
+    "Surface": "lesioncurv.surface",
+    "surface_from_mask": "lesioncurv.surface",
+}
 
 __all__ = [
     "DEFAULT_SURFACE_MODE",
@@ -48,3 +74,16 @@ __all__ = [
     "row_columns",
     "surface_from_mask",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY_NAMES.get(name)
+    if module is None:
+        raise AttributeError(f"module 'lesioncurv' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later look-ups skip __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
