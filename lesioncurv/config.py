@@ -173,7 +173,21 @@ def _check_surfaces(value: Any, where: str) -> list[dict[str, Any]]:
         options = entry.get("options", {})
         if not isinstance(options, Mapping):
             raise _fail(where, "surfaces.options", f"must be a mapping; got {options!r}")
-        surfaces.append({"name": name, "mode": mode, "options": dict(options)})
+        # Checked here, not at extraction, so a typo fails the run at once
+        # instead of turning every case of a batch into an error row.
+        allowed = SURFACE_MODES[mode].defaults
+        unknown = sorted(set(options) - set(allowed))
+        if unknown:
+            raise _fail(
+                where,
+                f"surfaces.{name}.options",
+                f"has unknown keys {unknown}; mode {mode!r} takes {sorted(allowed)}",
+            )
+        checked = {
+            key: _check_number(value, where, f"surfaces.{name}.options.{key}")
+            for key, value in options.items()
+        }
+        surfaces.append({"name": name, "mode": mode, "options": checked})
     names = [s["name"] for s in surfaces]
     if len(set(names)) != len(names):
         raise _fail(where, "surfaces", f"names must be unique; got {names}")

@@ -54,6 +54,8 @@ def test_spectrum_range_form_gives_linspace_edges():
         ({"surfaces": ["no-such-mode"]}, "surfaces.mode"),
         ({"surfaces": [{"mode": "raw", "colour": 1}]}, "surfaces"),
         ({"surfaces": ["raw", "raw"]}, "surfaces"),
+        ({"surfaces": [{"mode": "sdf_gauss", "options": {"sigma": 2}}]}, "sigma"),
+        ({"surfaces": [{"mode": "sdf_gauss", "options": {"sigma_mm": "wide"}}]}, "sigma_mm"),
         ({"spectrum": {"H": {"absolute": [1.0, 0.0]}}}, "spectrum.H"),
         ({"spectrum": {"torsion": {"absolute": [0.0, 1.0]}}}, "spectrum.torsion"),
         ({"spectrum": {"H": {"sideways": [0.0, 1.0]}}}, "spectrum.H"),
