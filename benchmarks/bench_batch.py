@@ -133,23 +133,34 @@ def finish_times(log_file: Path) -> list[float]:
 REPEATS = 1
 
 
-def timed_batch(cases, output: Path, **options) -> tuple[float, float]:
-    """Return the best (wall cases/s, steady cases/s) of REPEATS fresh batch runs."""
+def cpu_seconds(who: int) -> float:
+    """Return user + system CPU seconds of this process or of its reaped children."""
+    usage = resource.getrusage(who)
+    return usage.ru_utime + usage.ru_stime
+
+
+def timed_batch(cases, output: Path, **options) -> tuple[float, float, float, float]:
+    """Return the best (wall cases/s, steady cases/s) of REPEATS fresh batch runs, and the
+    CPU ms per case spent by the driver and by the local worker processes (last run)."""
     from lesioncurv.batch import run_batch
 
     log_file = Path(f"{output}.log")
     walls, steadies = [], []
+    driver_ms = workers_ms = 0.0
     for _ in range(REPEATS):
         for leftover in (output, Path(f"{output}.batch.json"), log_file):
             leftover.unlink(missing_ok=True)
+        driver, workers = cpu_seconds(resource.RUSAGE_SELF), cpu_seconds(resource.RUSAGE_CHILDREN)
         summary = run_batch(
             cases, output, progress=False, resume=False, log_file=log_file, **options
         )
+        driver_ms = (cpu_seconds(resource.RUSAGE_SELF) - driver) * 1000 / len(cases)
+        workers_ms = (cpu_seconds(resource.RUSAGE_CHILDREN) - workers) * 1000 / len(cases)
         assert summary.failed == 0, f"{summary.failed} cases failed"
         finished = finish_times(log_file)
         walls.append(len(cases) / summary.elapsed)
         steadies.append((len(finished) - 1) / (finished[-1] - finished[0]))
-    return max(walls), max(steadies)
+    return max(walls), max(steadies), driver_ms, workers_ms
 
 
 def throughput(folder: Path, count: int, *, with_dask: bool, overhead: bool) -> None:
@@ -174,10 +185,16 @@ def throughput(folder: Path, count: int, *, with_dask: bool, overhead: bool) -> 
         f"{in_process:6.2f} cases/s ({load()})"
     )
 
-    one, one_steady = timed_batch(cases, folder / "jobs1.csv", jobs=1)
-    print(f"    run_batch jobs=1:  wall {one:6.2f} cases/s, steady {one_steady:6.2f} ({load()})")
-    two, two_steady = timed_batch(cases, folder / "jobs2.csv", jobs=2)
-    print(f"    run_batch jobs=2:  wall {two:6.2f} cases/s, steady {two_steady:6.2f} ({load()})")
+    one, one_steady, driver_ms, workers_ms = timed_batch(cases, folder / "jobs1.csv", jobs=1)
+    print(
+        f"    run_batch jobs=1:  wall {one:6.2f} cases/s, steady {one_steady:6.2f} ({load()}); "
+        f"CPU per case: workers {workers_ms:.1f} ms (start-up included), driver {driver_ms:.1f} ms"
+    )
+    two, two_steady, driver_ms, workers_ms = timed_batch(cases, folder / "jobs2.csv", jobs=2)
+    print(
+        f"    run_batch jobs=2:  wall {two:6.2f} cases/s, steady {two_steady:6.2f} ({load()}); "
+        f"CPU per case: workers {workers_ms:.1f} ms (start-up included), driver {driver_ms:.1f} ms"
+    )
     print(
         f"    speed-up 1 -> 2 workers: wall {two / one:.2f}x, "
         f"steady {two_steady / one_steady:.2f}x (target >= 1.8x)"
@@ -187,7 +204,7 @@ def throughput(folder: Path, count: int, *, with_dask: bool, overhead: bool) -> 
         import bench_batch  # this file as a module, so worker processes can import noop_case
 
         columns = ["case_id", "status", "error", "source", "label", "component", "elapsed_s"]
-        noop, noop_steady = timed_batch(
+        noop, noop_steady, _, _ = timed_batch(
             cases, folder / "noop.csv", jobs=1, case_function=bench_batch.noop_case, columns=columns
         )
         print(
@@ -209,7 +226,7 @@ def throughput(folder: Path, count: int, *, with_dask: bool, overhead: bool) -> 
             print(
                 f"    Dask LocalCluster(2 workers) started in {time.perf_counter() - started:.1f} s"
             )
-            rate, steady = timed_batch(
+            rate, steady, _, _ = timed_batch(
                 cases, folder / "dask.csv", scheduler=cluster.scheduler_address
             )
             print(
