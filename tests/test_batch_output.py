@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import logging
 import math
 from pathlib import Path
 
@@ -144,13 +145,15 @@ def test_resume_reruns_failed_cases_and_skips_finished(tmp_path):
     assert (third.ok, third.failed, third.skipped) == (0, 0, 3)
 
 
-def test_rows_of_cases_missing_from_the_list_are_kept(tmp_path):
+def test_rows_of_cases_missing_from_the_list_are_kept_with_a_warning(tmp_path, caplog):
     cases_csv = make_cases(tmp_path, ["a.nii", "b.nii", "c_bad.nii"])
     output = tmp_path / "features.csv"
     run(cases_csv, output)
     fewer = read_cases_csv(cases_csv)[:1]
-    run_batch(fewer, output, case_function=fake_extract, columns=FAKE_COLUMNS, jobs=1)
+    with caplog.at_level(logging.WARNING, logger="lesioncurv.batch"):
+        run_batch(fewer, output, case_function=fake_extract, columns=FAKE_COLUMNS, jobs=1)
     assert [row["case_id"] for row in read_rows(output)] == ["1_a", "2_b", "3_c_bad"]
+    assert "keeps rows of 2 case(s) that are not in this batch (2_b, 3_c_bad)" in caplog.text
 
 
 def test_changed_columns_or_config_are_refused(clean_run, tmp_path):

@@ -294,6 +294,15 @@ def run_batch(
         if results.dropped_partial:
             logger.warning("%s: dropped a partial last line (an interrupted write)", output)
         pending = [case for case in cases if case.case_id not in results.kept]
+        strangers = sorted(set(results.kept) - {case.case_id for case in cases})
+        if strangers:
+            logger.warning(
+                "%s keeps rows of %d case(s) that are not in this batch (%s); if the cases "
+                "CSV was reordered, give it a case_id/ID column and start a new output",
+                output,
+                len(strangers),
+                ", ".join(strangers[:3]) + (", ..." if len(strangers) > 3 else ""),
+            )
         skipped = len(cases) - len(pending)
         where = f"Dask scheduler {scheduler}" if scheduler else f"{jobs} local worker(s)"
         logger.info(
@@ -321,7 +330,9 @@ def run_batch(
             else:
                 counts["failed"] += 1
                 reason = result.error or "a row has status other than ok"
-                logger.warning("%s failed: %s", case.case_id, reason)
+                # INFO, like ok cases: the row records the failure; WARNING is
+                # kept for the batch as a whole (and reaches stderr unconfigured)
+                logger.info("%s failed: %s", case.case_id, reason)
                 if result.detail:
                     logger.info("%s traceback:\n%s", case.case_id, result.detail)
             bar.set_postfix(ok=counts["ok"] + skipped, failed=counts["failed"], refresh=False)
