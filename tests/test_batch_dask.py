@@ -72,3 +72,16 @@ def test_missing_distributed_is_a_clear_error(tmp_path, monkeypatch):
             columns=FAKE_COLUMNS,
             progress=False,
         )
+
+
+def test_real_masks_on_dask_equal_serial(cluster, tmp_path):
+    pytest.importorskip("lesioncurv.rows")
+    from test_batch_extract import write_cases
+
+    cases = read_cases_csv(write_cases(tmp_path))
+    serial = run_batch(cases, tmp_path / "serial.csv", jobs=1, progress=False)
+    on_dask = run_batch(
+        cases, tmp_path / "dask.csv", scheduler=cluster.scheduler_address, progress=False
+    )
+    assert (on_dask.ok, on_dask.failed) == (serial.ok, serial.failed) == (2, 3)
+    assert read_rows(tmp_path / "dask.csv") == read_rows(tmp_path / "serial.csv")
