@@ -47,6 +47,7 @@ def run_locally(
     workers = [CaseWorker(settings) for _ in range(min(jobs, len(cases)))]
 
     def drive(worker: CaseWorker) -> None:
+        """Feed cases to one worker until none is left or the batch stops."""
         try:
             while not stop.is_set():
                 try:

@@ -144,6 +144,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
         return
 
     def interrupt(number: int, frame: Any) -> None:
+        """Raise KeyboardInterrupt in the main thread, as SIGINT would."""
         raise KeyboardInterrupt(f"signal {number}")
 
     previous = signal.signal(signal.SIGTERM, interrupt)
@@ -320,6 +321,7 @@ def run_batch(
         )
 
         def record(case: Case, result: CaseResult) -> None:
+            """Append one case's rows durably, then count, log and advance the bar."""
             block = results.render_block(case.case_id, _case_rows(case, result, header))
             results.append(block)
             if block.ok:
