@@ -26,7 +26,8 @@ REPOSITORY = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
 NAMES = [f"{n:02d}_slow0.15_lesions={n % 3 + 1}.nii" for n in range(12)]
 SCRIPT = """
-import sys
+import signal, sys
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal, even if inherited
 sys.path[:0] = {paths!r}
 from test_batch_support import FAKE_COLUMNS, fake_extract
 from lesioncurv.batch import run_batch
