@@ -7,8 +7,16 @@ The formulas are those of ``docs/methods.md``; the corner convention is the
 one of :mod:`lesioncurv.curvature.geometry` (``E_k = x_{k+2} − x_{k+1}``,
 edges leaving corner k: ``E_{k+2}`` and ``−E_{k+1}``).
 
-All kernels are serial (``cache=True``): a scatter has write conflicts, and
-the batch stage runs one lesion per process anyway.
+Serial and parallel paths share one loop body per pass, ``_<pass>_range(...,
+lo, hi, ...)``, which handles the faces ``lo:hi`` and scatters into a packed
+per-vertex accumulator ``acc`` (n, channels). The serial kernel runs it once
+over all faces. The ``*_parallel`` kernel (``parallel=True``) splits the faces
+into ``chunks`` contiguous ranges, runs them under ``prange`` with one private
+accumulator per chunk (a scatter into a shared array would race) and sums the
+chunks per vertex afterwards. A vertex whose faces all lie in one chunk gets
+bit-identical sums; one whose faces straddle a chunk boundary differs by the
+reassociation of one addition (≈ 1 ulp). Per-face outputs are written by their
+own face only, so they are identical. All kernels are ``cache=True``.
 """
 
 from __future__ import annotations
@@ -16,7 +24,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 # Floating-point licences: fused multiply-add and reciprocal multiplication
 # only (no "no-NaN"/"no-inf"/"no-signed-zero" assumptions, no reassociation),
@@ -27,6 +35,28 @@ _FAST = {"contract", "arcp"}
 RULE_ANGLE = 0
 RULE_AREA = 1
 RULE_MAX = 2
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
+def _chunk_bounds(m, chunks, c):
+    """Faces ``lo:hi`` of chunk ``c`` of ``chunks`` near-equal contiguous ranges of ``m``."""
+    return (m * c) // chunks, (m * (c + 1)) // chunks
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
+def sum_parts(parts):
+    """Per-vertex sum over the chunk axis of ``parts`` (chunks, n, c), in chunk order.
+
+    Chunk 0 comes first, so a vertex touched by one chunk only keeps its exact sum."""
+    chunks, n, channels = parts.shape
+    out = np.empty((n, channels))
+    for p in prange(n):
+        for j in range(channels):
+            s = parts[0, p, j]
+            for c in range(1, chunks):
+                s += parts[c, p, j]
+            out[p, j] = s
+    return out
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
@@ -40,25 +70,14 @@ def _corner_edges(V, F, t, E):
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def face_basics(V, F, tol, rule):
-    """Per-face areas, corner dot products, cotangents, unit normals, degeneracy;
-    per-vertex A_p/3, mixed Voronoi areas and (``"area"``, ``"max"`` rules) the
-    vertex-normal sums. Tip angles are ``atan2(2A_t, dots)``,
-    evaluated afterwards by numpy's SIMD ``arctan2``."""
-    m = F.shape[0]
-    n = V.shape[0]
+def _face_basics_range(V, F, tol, rule, lo, hi, dbl, dots, fn, degen, acc):
+    """Faces lo:hi of :func:`face_basics`; scatters into ``acc`` (n, 2) A_p/3 and mixed area,
+    or (n, 5) with the vertex-normal sum of the ``"area"`` and ``"max"`` rules."""
     N = np.empty(3)
     sq = np.empty(3)
-    dbl = np.empty(m)
-    dots = np.empty((m, 3))
-    cot = np.zeros((m, 3))
-    fn = np.zeros((m, 3))
-    degen = np.empty(m, dtype=np.bool_)
-    vertex_area = np.zeros(n)
-    mixed = np.zeros(n)
-    normal_sum = np.zeros((n, 3))
+    cot = np.empty(3)
     E = np.empty((3, 3))
-    for t in range(m):
+    for t in range(lo, hi):
         _corner_edges(V, F, t, E)
         N[0] = E[1, 1] * E[2, 2] - E[1, 2] * E[2, 1]
         N[1] = E[1, 2] * E[2, 0] - E[1, 0] * E[2, 2]
@@ -78,8 +97,10 @@ def face_basics(V, F, tol, rule):
         bad = d2 <= tol * longest
         degen[t] = bad
         for k in range(3):
-            vertex_area[F[t, k]] += d2 / 6.0
+            acc[F[t, k], 0] += d2 / 6.0
         if bad:
+            for i in range(3):
+                fn[t, i] = 0.0
             continue
         area = 0.5 * d2
         inv = 1.0 / d2
@@ -87,7 +108,7 @@ def face_basics(V, F, tol, rule):
             fn[t, i] = N[i] * inv
         obtuse = False
         for k in range(3):
-            cot[t, k] = dots[t, k] * inv
+            cot[k] = dots[t, k] * inv
             if dots[t, k] < 0.0:
                 obtuse = True
         for k in range(3):
@@ -95,9 +116,9 @@ def face_basics(V, F, tol, rule):
             k1 = (k + 1) % 3
             k2 = (k + 2) % 3
             if obtuse:
-                mixed[p] += (0.5 if dots[t, k] < 0.0 else 0.25) * area
+                acc[p, 1] += (0.5 if dots[t, k] < 0.0 else 0.25) * area
             else:
-                mixed[p] += (sq[k2] * cot[t, k2] + sq[k1] * cot[t, k1]) / 8.0
+                acc[p, 1] += (sq[k2] * cot[k2] + sq[k1] * cot[k1]) / 8.0
             if rule == RULE_AREA:
                 w = 1.0
             elif rule == RULE_MAX:
@@ -105,22 +126,77 @@ def face_basics(V, F, tol, rule):
             else:
                 continue
             for i in range(3):
-                normal_sum[p, i] += w * N[i]
-    return dbl, dots, cot, fn, degen, vertex_area, mixed, normal_sum
+                acc[p, 2 + i] += w * N[i]
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def add_angle_normals(F, angles, fn, degen, normal_sum):
-    """Add ``a_tp n_t`` of the non-degenerate faces to ``normal_sum`` (n, 3) in place."""
-    for t in range(F.shape[0]):
+def _split_basics(acc):
+    normal_sum = acc[:, 2:].copy() if acc.shape[1] > 2 else np.zeros((acc.shape[0], 3))
+    return acc[:, 0].copy(), acc[:, 1].copy(), normal_sum
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def face_basics(V, F, tol, rule):
+    """Per-face doubled areas, corner dot products, unit normals, degeneracy; per-vertex
+    A_p/3, mixed Voronoi areas and (``"area"``, ``"max"`` rules) the vertex-normal sums.
+
+    Tip angles are ``atan2(2A_t, dots)``, evaluated afterwards by numpy's SIMD
+    ``arctan2``; cotangents are ``dots/(2A_t)``, recomputed where needed instead
+    of stored (one (m, 3) array less to allocate and page in)."""
+    m = F.shape[0]
+    dbl = np.empty(m)
+    dots = np.empty((m, 3))
+    fn = np.empty((m, 3))
+    degen = np.empty(m, dtype=np.bool_)
+    acc = np.zeros((V.shape[0], 2 if rule == RULE_ANGLE else 5))
+    _face_basics_range(V, F, tol, rule, 0, m, dbl, dots, fn, degen, acc)
+    return (dbl, dots, fn, degen) + _split_basics(acc)
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
+def face_basics_parallel(V, F, tol, rule, chunks):
+    """:func:`face_basics` over ``chunks`` face ranges in parallel."""
+    m = F.shape[0]
+    dbl = np.empty(m)
+    dots = np.empty((m, 3))
+    fn = np.empty((m, 3))
+    degen = np.empty(m, dtype=np.bool_)
+    parts = np.zeros((chunks, V.shape[0], 2 if rule == RULE_ANGLE else 5))
+    for c in prange(chunks):
+        lo, hi = _chunk_bounds(m, chunks, c)
+        _face_basics_range(V, F, tol, rule, lo, hi, dbl, dots, fn, degen, parts[c])
+    return (dbl, dots, fn, degen) + _split_basics(sum_parts(parts))
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _angle_normals_range(F, angles, fn, degen, lo, hi, acc):
+    """Faces lo:hi: add ``a_tp n_t`` of the non-degenerate faces to ``acc`` (n, 3)."""
+    for t in range(lo, hi):
         if degen[t]:
             continue
         for k in range(3):
             p = F[t, k]
             a = angles[t, k]
-            normal_sum[p, 0] += a * fn[t, 0]
-            normal_sum[p, 1] += a * fn[t, 1]
-            normal_sum[p, 2] += a * fn[t, 2]
+            acc[p, 0] += a * fn[t, 0]
+            acc[p, 1] += a * fn[t, 1]
+            acc[p, 2] += a * fn[t, 2]
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def add_angle_normals(F, angles, fn, degen, normal_sum):
+    """Add ``a_tp n_t`` of the non-degenerate faces to ``normal_sum`` (n, 3) in place."""
+    _angle_normals_range(F, angles, fn, degen, 0, F.shape[0], normal_sum)
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
+def add_angle_normals_parallel(F, angles, fn, degen, parts):
+    """:func:`add_angle_normals` into per-chunk sums ``parts`` (chunks, n, 3), in place;
+    the caller sums them with :func:`sum_parts` after the last block of faces."""
+    m = F.shape[0]
+    chunks = parts.shape[0]
+    for c in prange(chunks):
+        lo, hi = _chunk_bounds(m, chunks, c)
+        _angle_normals_range(F, angles, fn, degen, lo, hi, parts[c])
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
@@ -142,25 +218,46 @@ def first_face_normals(F, fn, degen, n):
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def angle_sums(F, angles, fn, degen, n, want_normals):
-    """Per-vertex ``Σ a_tp`` (all faces), ``Σ a_tp`` (non-degenerate faces) and,
-    if ``want_normals``, ``Σ a_tp n_t`` (the angle / tip normal rules)."""
-    total = np.zeros(n)
-    valid = np.zeros(n)
-    normal_sum = np.zeros((n, 3)) if want_normals else np.zeros((0, 3))
-    for t in range(F.shape[0]):
+def _angle_sums_range(F, angles, fn, degen, lo, hi, want_normals, acc):
+    """Faces lo:hi of :func:`angle_sums` into ``acc`` (n, 2) or, with normals, (n, 5)."""
+    for t in range(lo, hi):
         good = not degen[t]
         for k in range(3):
             p = F[t, k]
             a = angles[t, k]
-            total[p] += a
+            acc[p, 0] += a
             if good:
-                valid[p] += a
+                acc[p, 1] += a
                 if want_normals:
-                    normal_sum[p, 0] += a * fn[t, 0]
-                    normal_sum[p, 1] += a * fn[t, 1]
-                    normal_sum[p, 2] += a * fn[t, 2]
-    return total, valid, normal_sum
+                    acc[p, 2] += a * fn[t, 0]
+                    acc[p, 3] += a * fn[t, 1]
+                    acc[p, 4] += a * fn[t, 2]
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _split_angle_sums(acc, want_normals):
+    normal_sum = acc[:, 2:].copy() if want_normals else np.zeros((0, 3))
+    return acc[:, 0].copy(), acc[:, 1].copy(), normal_sum
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def angle_sums(F, angles, fn, degen, n, want_normals):
+    """Per-vertex ``Σ a_tp`` (all faces), ``Σ a_tp`` (non-degenerate faces) and,
+    if ``want_normals``, ``Σ a_tp n_t`` (the angle / tip normal rules)."""
+    acc = np.zeros((n, 5 if want_normals else 2))
+    _angle_sums_range(F, angles, fn, degen, 0, F.shape[0], want_normals, acc)
+    return _split_angle_sums(acc, want_normals)
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
+def angle_sums_parallel(F, angles, fn, degen, n, want_normals, chunks):
+    """:func:`angle_sums` over ``chunks`` face ranges in parallel."""
+    m = F.shape[0]
+    parts = np.zeros((chunks, n, 5 if want_normals else 2))
+    for c in prange(chunks):
+        lo, hi = _chunk_bounds(m, chunks, c)
+        _angle_sums_range(F, angles, fn, degen, lo, hi, want_normals, parts[c])
+    return _split_angle_sums(sum_parts(parts), want_normals)
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
@@ -238,24 +335,11 @@ def tangent_frames(vn):
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def projected_angle_arguments(V, F, dbl, dots, degen, vn, solid):
-    """Arguments ``(y, x)`` (m, 3) of the projected tip angles ``φ' = atan2(y, x)`` (Eqs. 7–8)
-    and, if ``solid``, the arguments ``(num, den)`` (m,) of the solid angle of the
-    three vertex normals, ``ω_t = 2·atan2(num, den)`` (Eq. 3, van Oosterom–Strackee).
-
-    ``y = |n·N_t|``, ``x = e1·e2 − (n·e1)(n·e2)`` with e1, e2 the edges leaving
-    the corner and n the vertex normal. A degenerate face has no plane to
-    project from: its arguments are those of its tip angle, so ``φ' = φ`` and it
-    adds nothing to the angle deficit.
-    """
-    m = F.shape[0]
-    y = np.empty((m, 3))
-    x = np.empty((m, 3))
-    num = np.zeros(m if solid else 0)
-    den = np.ones(m if solid else 0)
+def _projected_angle_arguments_range(V, F, dbl, dots, degen, vn, solid, lo, hi, y, x, num, den):
+    """Faces lo:hi of :func:`projected_angle_arguments`."""
     E = np.empty((3, 3))
     C = np.empty((3, 3))
-    for t in range(m):
+    for t in range(lo, hi):
         d2 = dbl[t]
         if degen[t]:
             for k in range(3):
@@ -291,34 +375,90 @@ def projected_angle_arguments(V, F, dbl, dots, degen, vn, solid):
             for i in range(3):
                 dd += C[0, i] * C[1, i] + C[1, i] * C[2, i] + C[2, i] * C[0, i]
             den[t] = dd
-    return y, x, num, den
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def face_and_vertex_curvatures(
-    V, F, dbl, fn, cot, phi, tip, degen, vn, frames, omega, use_tip, area_weighting
-):
-    """One pass: per-face H_t, G_t = ω_t/A_t, v_t; per-vertex transfer sums of the
-    triangular H and G, the barycentric corner means and the cotan Laplacian·n_p;
-    v_t in each corner's vertex frame (:func:`tangent_frame`) and its doubled-angle sums."""
+def projected_angle_arguments(V, F, dbl, dots, degen, vn, solid):
+    """Arguments ``(y, x)`` (m, 3) of the projected tip angles ``φ' = atan2(y, x)`` (Eqs. 7–8)
+    and, if ``solid``, the arguments ``(num, den)`` (m,) of the solid angle of the
+    three vertex normals, ``ω_t = 2·atan2(num, den)`` (Eq. 3, van Oosterom–Strackee).
+
+    ``y = |n·N_t|``, ``x = e1·e2 − (n·e1)(n·e2)`` with e1, e2 the edges leaving
+    the corner and n the vertex normal. A degenerate face has no plane to
+    project from: its arguments are those of its tip angle, so ``φ' = φ`` and it
+    adds nothing to the angle deficit.
+    """
     m = F.shape[0]
-    n = V.shape[0]
-    H = np.zeros(m)
-    G = np.zeros(m)
-    vdir = np.zeros((m, 3))
-    # per-vertex accumulators packed in one row (one cache line per corner):
-    # 0 Σw, 1 Σw H_t, 2 Σw G_t, 3 Σw H_tp (barycentric), 4 its Σw, 5 cotan Laplacian·n_p,
-    # 6, 7 doubled-angle direction sums
-    acc = np.zeros((n, 8))
-    dir_c = np.zeros((m, 3))
-    dir_s = np.zeros((m, 3))
+    y = np.empty((m, 3))
+    x = np.empty((m, 3))
+    num = np.zeros(m if solid else 0)
+    den = np.ones(m if solid else 0)
+    _projected_angle_arguments_range(V, F, dbl, dots, degen, vn, solid, 0, m, y, x, num, den)
+    return y, x, num, den
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
+def projected_angle_arguments_parallel(V, F, dbl, dots, degen, vn, solid, chunks):
+    """:func:`projected_angle_arguments` over ``chunks`` face ranges in parallel."""
+    m = F.shape[0]
+    y = np.empty((m, 3))
+    x = np.empty((m, 3))
+    num = np.zeros(m if solid else 0)
+    den = np.ones(m if solid else 0)
+    for c in prange(chunks):
+        lo, hi = _chunk_bounds(m, chunks, c)
+        _projected_angle_arguments_range(V, F, dbl, dots, degen, vn, solid, lo, hi, y, x, num, den)
+    return y, x, num, den
+
+
+# channels of the packed per-vertex accumulator of face_and_vertex_curvatures
+# (one cache line per corner): 0 Σw, 1 Σw H_t, 2 Σw G_t, 3 Σw H_tp (barycentric),
+# 4 its Σw, 5 cotan Laplacian·n_p, 6, 7 doubled-angle direction sums
+_CURVATURE_CHANNELS = 8
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _curvatures_range(
+    V,
+    F,
+    dbl,
+    fn,
+    dots,
+    phi,
+    tip,
+    degen,
+    vn,
+    frames,
+    omega,
+    use_tip,
+    area_weighting,
+    want_face_values,
+    lo,
+    hi,
+    H,
+    G,
+    vdir,
+    dir_c,
+    dir_s,
+    acc,
+):
+    """Faces lo:hi of :func:`face_and_vertex_curvatures` (H, G, vdir written if
+    ``want_face_values``)."""
     E = np.empty((3, 3))
     C = np.empty((3, 3))  # corner normals
     u = np.empty(3)
     w = np.empty(3)
     h = np.empty(3)
-    for t in range(m):
+    for t in range(lo, hi):
         if degen[t]:
+            if want_face_values:
+                H[t] = 0.0
+                G[t] = 0.0
+                for i in range(3):
+                    vdir[t, i] = 0.0
+            for i in range(3):
+                dir_c[t, i] = 0.0
+                dir_s[t, i] = 0.0
             continue
         _corner_edges(V, F, t, E)
         for k in range(3):
@@ -351,9 +491,7 @@ def face_and_vertex_curvatures(
         s22 *= inv
         s12 = 0.5 * (a12 + a21) * inv
         Ht = 0.5 * (s11 + s22)
-        H[t] = Ht
         Gt = omega[t] / (0.5 * d2)
-        G[t] = Gt
         # eigenvector of [[s11, s12], [s12, s22]] for the eigenvalue of larger |λ|:
         # (s12, λ − s11) or (λ − s22, s12), whichever is longer (stable); (1, 0) if isotropic
         half = 0.5 * (s11 - s22)
@@ -376,8 +514,15 @@ def face_and_vertex_curvatures(
         else:
             ct = 1.0
             st = 0.0
-        for i in range(3):
-            vdir[t, i] = ct * u[i] + st * w[i]
+        vx = ct * u[0] + st * w[0]
+        vy = ct * u[1] + st * w[1]
+        vz = ct * u[2] + st * w[2]
+        if want_face_values:
+            H[t] = Ht
+            G[t] = Gt
+            vdir[t, 0] = vx
+            vdir[t, 1] = vy
+            vdir[t, 2] = vz
         # barycentric: h = sum_j n_j x E_j
         h[0] = 0.0
         h[1] = 0.0
@@ -404,14 +549,121 @@ def face_and_vertex_curvatures(
                 acc[p, 4] += wt
             ne1 = C[k, 0] * E[k1, 0] + C[k, 1] * E[k1, 1] + C[k, 2] * E[k1, 2]
             ne2 = C[k, 0] * E[k2, 0] + C[k, 1] * E[k2, 1] + C[k, 2] * E[k2, 2]
-            acc[p, 5] += cot[t, k1] * ne1 - cot[t, k2] * ne2
-            c = vdir[t, 0] * frames[p, 0] + vdir[t, 1] * frames[p, 1] + vdir[t, 2] * frames[p, 2]
-            sn = vdir[t, 0] * frames[p, 3] + vdir[t, 1] * frames[p, 4] + vdir[t, 2] * frames[p, 5]
+            # cot φ = dots·(1/2A_t), bit-identical to face_basics' cotangent
+            acc[p, 5] += (dots[t, k1] * inv) * ne1 - (dots[t, k2] * inv) * ne2
+            c = vx * frames[p, 0] + vy * frames[p, 1] + vz * frames[p, 2]
+            sn = vx * frames[p, 3] + vy * frames[p, 4] + vz * frames[p, 5]
             dir_c[t, k] = c
             dir_s[t, k] = sn
             acc[p, 6] += phi[t, k] * (c * c - sn * sn)
             acc[p, 7] += phi[t, k] * 2.0 * c * sn
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def face_and_vertex_curvatures(
+    V, F, dbl, fn, dots, phi, tip, degen, vn, frames, omega, use_tip, area_weighting,
+    want_face_values,
+):  # fmt: skip
+    """One pass: per-face H_t, G_t = ω_t/A_t, v_t; per-vertex transfer sums of the
+    triangular H and G, the barycentric corner means and the cotan Laplacian·n_p;
+    v_t in each corner's vertex frame (:func:`tangent_frame`) and its doubled-angle sums
+    (``acc`` (n, 8), channels as in ``_CURVATURE_CHANNELS``). The per-face H_t, G_t,
+    v_t arrays are filled only if ``want_face_values`` (else empty: the per-vertex
+    transfer does not need them stored)."""
+    m = F.shape[0]
+    mf = m if want_face_values else 0
+    H = np.empty(mf)
+    G = np.empty(mf)
+    vdir = np.empty((mf, 3))
+    dir_c = np.empty((m, 3))
+    dir_s = np.empty((m, 3))
+    acc = np.zeros((V.shape[0], _CURVATURE_CHANNELS))
+    _curvatures_range(
+        V, F, dbl, fn, dots, phi, tip, degen, vn, frames, omega, use_tip, area_weighting,
+        want_face_values, 0, m, H, G, vdir, dir_c, dir_s, acc,
+    )  # fmt: skip
     return H, G, vdir, acc, dir_c, dir_s
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
+def face_and_vertex_curvatures_parallel(
+    V, F, dbl, fn, dots, phi, tip, degen, vn, frames, omega, use_tip, area_weighting,
+    want_face_values, chunks,
+):  # fmt: skip
+    """:func:`face_and_vertex_curvatures` over ``chunks`` face ranges in parallel."""
+    m = F.shape[0]
+    mf = m if want_face_values else 0
+    H = np.empty(mf)
+    G = np.empty(mf)
+    vdir = np.empty((mf, 3))
+    dir_c = np.empty((m, 3))
+    dir_s = np.empty((m, 3))
+    parts = np.zeros((chunks, V.shape[0], _CURVATURE_CHANNELS))
+    for c in prange(chunks):
+        lo, hi = _chunk_bounds(m, chunks, c)
+        _curvatures_range(
+            V, F, dbl, fn, dots, phi, tip, degen, vn, frames, omega, use_tip, area_weighting,
+            want_face_values, lo, hi, H, G, vdir, dir_c, dir_s, parts[c],
+        )  # fmt: skip
+    return H, G, vdir, sum_parts(parts), dir_c, dir_s
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
+def _half_angle(c2, s2):
+    """Unit (x, y) at half the angle of (c2, s2): the direction of (|·| + c2, s2) (sign-free
+    reference of the doubled-angle sum); (0, 1) if that angle is exactly π, (1, 0) at zero."""
+    r = math.sqrt(c2 * c2 + s2 * s2)
+    hx = r + c2
+    hy = s2
+    h = math.sqrt(hx * hx + hy * hy)
+    if h > 0.0:
+        return hx / h, hy / h
+    if r > 0.0:  # doubled angle exactly π
+        return 0.0, 1.0
+    return 1.0, 0.0
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _signed_direction_sums_range(F, dir_c, dir_s, phi, degen, ref, lo, hi, acc):
+    """Faces lo:hi: add ``±φ' v_t`` (sign of ``v_t·ref_p``) to ``acc`` (n, 2) in vertex frames."""
+    for t in range(lo, hi):
+        if degen[t]:
+            continue
+        for k in range(3):
+            p = F[t, k]
+            c = dir_c[t, k]
+            s = dir_s[t, k]
+            wt = phi[t, k] if c * ref[p, 0] + s * ref[p, 1] >= 0.0 else -phi[t, k]
+            acc[p, 0] += wt * c
+            acc[p, 1] += wt * s
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _direction_reference(c2, s2):
+    n = c2.shape[0]
+    ref = np.empty((n, 2))
+    for p in range(n):
+        ref[p, 0], ref[p, 1] = _half_angle(c2[p], s2[p])
+    return ref
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _unit_vertex_directions(total, ref, frames):
+    """``total`` (n, 2) in vertex frames → unit 3-D directions; ``ref`` where ``total = 0``."""
+    n = total.shape[0]
+    out = np.empty((n, 3))
+    for p in range(n):
+        length = math.sqrt(total[p, 0] * total[p, 0] + total[p, 1] * total[p, 1])
+        if length > 0.0:
+            a = total[p, 0] / length
+            b = total[p, 1] / length
+        else:
+            a = ref[p, 0]
+            b = ref[p, 1]
+        out[p, 0] = a * frames[p, 0] + b * frames[p, 3]
+        out[p, 1] = a * frames[p, 1] + b * frames[p, 4]
+        out[p, 2] = a * frames[p, 2] + b * frames[p, 5]
+    return out
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
@@ -425,75 +677,47 @@ def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2, frames):
     vertex directions (n, 3): ``v̂_p/|v̂_p|`` in 3-D, the reference where ``v̂_p = 0``.
     """
     m = F.shape[0]
-    n = c2.shape[0]
-    rx = np.empty(n)
-    ry = np.empty(n)
-    for p in range(n):
-        # half angle of (c2, s2): direction of (|·| + c2, s2)
-        r = math.sqrt(c2[p] * c2[p] + s2[p] * s2[p])
-        hx = r + c2[p]
-        hy = s2[p]
-        h = math.sqrt(hx * hx + hy * hy)
-        if h > 0.0:
-            rx[p] = hx / h
-            ry[p] = hy / h
-        elif r > 0.0:  # doubled angle exactly π
-            rx[p] = 0.0
-            ry[p] = 1.0
-        else:
-            rx[p] = 1.0
-            ry[p] = 0.0
-    x = rx.copy()
-    y = ry.copy()
+    ref = _direction_reference(c2, s2)
+    signs = ref
     for _ in range(2):
-        nx = np.zeros(n)
-        ny = np.zeros(n)
-        for t in range(m):
-            if degen[t]:
-                continue
-            for k in range(3):
-                p = F[t, k]
-                c = dir_c[t, k]
-                s = dir_s[t, k]
-                wt = phi[t, k] if c * x[p] + s * y[p] >= 0.0 else -phi[t, k]
-                nx[p] += wt * c
-                ny[p] += wt * s
-        x = nx
-        y = ny
-    out = np.empty((n, 3))
-    for p in range(n):
-        length = math.sqrt(x[p] * x[p] + y[p] * y[p])
-        if length > 0.0:
-            a = x[p] / length
-            b = y[p] / length
-        else:
-            a = rx[p]
-            b = ry[p]
-        out[p, 0] = a * frames[p, 0] + b * frames[p, 3]
-        out[p, 1] = a * frames[p, 1] + b * frames[p, 4]
-        out[p, 2] = a * frames[p, 2] + b * frames[p, 5]
-    return out
+        total = np.zeros((c2.shape[0], 2))
+        _signed_direction_sums_range(F, dir_c, dir_s, phi, degen, signs, 0, m, total)
+        signs = total
+    return _unit_vertex_directions(signs, ref, frames)
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
+def vertex_directions_parallel(F, dir_c, dir_s, phi, degen, c2, s2, frames, chunks):
+    """:func:`vertex_directions` with the two face passes over ``chunks`` ranges in parallel."""
+    m = F.shape[0]
+    ref = _direction_reference(c2, s2)
+    signs = ref
+    for _ in range(2):
+        parts = np.zeros((chunks, c2.shape[0], 2))
+        for c in prange(chunks):
+            lo, hi = _chunk_bounds(m, chunks, c)
+            _signed_direction_sums_range(F, dir_c, dir_s, phi, degen, signs, lo, hi, parts[c])
+        signs = sum_parts(parts)
+    return _unit_vertex_directions(signs, ref, frames)
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def dihedral_sums(V, F, fn, degen):
-    """Per-vertex ``Σ_{edges pq} |pq| β_pq`` over manifold, consistently oriented edges.
+def half_edge_adjacency(F, start, dest, half):
+    """Group the half-edges by source vertex (counting sort, stable in half-edge order).
 
-    Half-edge ``h = 3t + k`` runs ``x_{k+1} → x_{k+2}`` of face t. An edge is
-    used when each direction occurs exactly once; ``β = atan2((n1 × n2)·e, (n1·n2)|e|)``
-    with e the edge as face 1 traverses it (positive on convex edges).
-    """
+    Half-edge ``h = 3t + k`` runs ``x_{k+1} → x_{k+2}`` of face t. Fills
+    ``start`` (n + 1,, zeros on entry): the half-edges leaving vertex s are
+    ``start[s]:start[s + 1]``; ``dest`` (3m,): their end vertices; ``half``
+    (3m,): their indices h. The caller picks the integer type of ``dest`` and
+    ``half`` (int32 halves the memory of the largest arrays of the pass)."""
     m = F.shape[0]
-    n = V.shape[0]
-    start = np.zeros(n + 1, dtype=np.int64)
+    n = start.shape[0] - 1
     for t in range(m):
         for k in range(3):
             start[F[t, (k + 1) % 3] + 1] += 1
     for p in range(n):
         start[p + 1] += start[p]
     fill = start[:-1].copy()
-    dest = np.empty(3 * m, dtype=np.int64)
-    half = np.empty(3 * m, dtype=np.int64)
     for t in range(m):
         for k in range(3):
             s = F[t, (k + 1) % 3]
@@ -501,11 +725,19 @@ def dihedral_sums(V, F, fn, degen):
             fill[s] += 1
             dest[j] = F[t, (k + 2) % 3]
             half[j] = 3 * t + k
-    acc = np.zeros(n)
-    for t in range(m):
-        if degen[t]:
-            continue
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _dihedral_arguments_range(V, F, fn, degen, start, dest, half, lo, hi, offset, y, x):
+    """Faces lo:hi of :func:`dihedral_arguments`; half-edge h is stored at ``h − 3·offset``."""
+    for t in range(lo, hi):
         for k in range(3):
+            h = 3 * (t - offset) + k
+            # unused half-edge: atan2(0, 1) = 0, it adds nothing
+            y[h] = 0.0
+            x[h] = 1.0
+            if degen[t]:
+                continue
             s = F[t, (k + 1) % 3]
             d = F[t, (k + 2) % 3]
             if s >= d:
@@ -535,7 +767,69 @@ def dihedral_sums(V, F, fn, degen):
             cy = fn[t, 2] * fn[t2, 0] - fn[t, 0] * fn[t2, 2]
             cz = fn[t, 0] * fn[t2, 1] - fn[t, 1] * fn[t2, 0]
             cosine = fn[t, 0] * fn[t2, 0] + fn[t, 1] * fn[t2, 1] + fn[t, 2] * fn[t2, 2]
-            beta = math.atan2(cx * ex + cy * ey + cz * ez, cosine * length)
-            acc[s] += length * beta
-            acc[d] += length * beta
-    return acc
+            y[h] = cx * ex + cy * ey + cz * ez
+            x[h] = cosine * length
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def dihedral_arguments(V, F, fn, degen, start, dest, half, lo, hi):
+    """Arguments ``(y, x)`` (3·(hi − lo),) of the dihedral angles ``β = atan2(y, x)`` of the
+    half-edges of faces lo:hi.
+
+    An edge is used when each direction occurs exactly once; it is stored at
+    its half-edge s → d with s < d: ``y = (n1 × n2)·e``, ``x = (n1·n2)|e|``,
+    e the edge as face 1 traverses it (β > 0 on convex edges). Every other
+    half-edge gets ``(0, 1)``, i.e. β = 0. ``β`` is evaluated by numpy's SIMD
+    ``arctan2`` (≈ 7× a scalar ``math.atan2`` loop here)."""
+    y = np.empty(3 * (hi - lo))
+    x = np.empty(3 * (hi - lo))
+    _dihedral_arguments_range(V, F, fn, degen, start, dest, half, lo, hi, lo, y, x)
+    return y, x
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
+def dihedral_arguments_parallel(V, F, fn, degen, start, dest, half, lo, hi, chunks):
+    """:func:`dihedral_arguments` over ``chunks`` face ranges in parallel."""
+    y = np.empty(3 * (hi - lo))
+    x = np.empty(3 * (hi - lo))
+    for c in prange(chunks):
+        a, b = _chunk_bounds(hi - lo, chunks, c)
+        _dihedral_arguments_range(V, F, fn, degen, start, dest, half, lo + a, lo + b, lo, y, x)
+    return y, x
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _dihedral_sums_range(V, F, degen, beta, lo, hi, offset, acc):
+    """Faces lo:hi: add ``|pq| β_pq`` of each half-edge s → d with s < d to both ends
+    (β of half-edge h at ``h − 3·offset``)."""
+    for t in range(lo, hi):
+        if degen[t]:
+            continue
+        for k in range(3):
+            s = F[t, (k + 1) % 3]
+            d = F[t, (k + 2) % 3]
+            if s >= d:
+                continue
+            ex = V[d, 0] - V[s, 0]
+            ey = V[d, 1] - V[s, 1]
+            ez = V[d, 2] - V[s, 2]
+            # an unused edge has β = 0 and adds +0.0, which leaves every sum unchanged
+            value = math.sqrt(ex * ex + ey * ey + ez * ez) * beta[3 * (t - offset) + k]
+            acc[s, 0] += value
+            acc[d, 0] += value
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def add_dihedral_sums(V, F, degen, beta, lo, hi, acc):
+    """Add ``Σ |pq| β_pq`` of the faces lo:hi to ``acc`` (n, 1) in place (``beta`` from
+    :func:`dihedral_arguments` of the same faces)."""
+    _dihedral_sums_range(V, F, degen, beta, lo, hi, lo, acc)
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
+def add_dihedral_sums_parallel(V, F, degen, beta, lo, hi, parts):
+    """:func:`add_dihedral_sums` into per-chunk sums ``parts`` (chunks, n, 1), in place."""
+    chunks = parts.shape[0]
+    for c in prange(chunks):
+        a, b = _chunk_bounds(hi - lo, chunks, c)
+        _dihedral_sums_range(V, F, degen, beta, lo + a, lo + b, lo, parts[c])

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -26,8 +27,10 @@ from lesioncurv.errors import MeshError
 __all__ = [
     "DEGENERATE_TOLERANCE",
     "NORMAL_RULES",
+    "PARALLEL_MIN_FACES",
     "MeshGeometry",
     "mesh_geometry",
+    "parallel_chunks",
     "scatter_to_vertices",
     "validate_mesh",
 ]
@@ -43,6 +46,26 @@ DEGENERATE_TOLERANCE = 1e-12
 # faces per block of the projected-angle passes (atan2 arguments ≈ 3.5 MiB, kept in cache)
 _BLOCK = 65536
 
+#: Meshes with fewer faces always run the serial kernels: below this size the
+#: thread hand-off and the per-chunk accumulators cost more than a second core
+#: saves (measured in docs/methods.md, "Implementation and speed").
+PARALLEL_MIN_FACES = 200_000
+
+# at most this many per-chunk vertex accumulators (extra memory grows with the count)
+_MAX_CHUNKS = 8
+
+
+def parallel_chunks(n_faces: int) -> int:
+    """Return the number of face chunks the kernels run in parallel; 1 means the serial kernels.
+
+    ``min(numba.get_num_threads(), 8)`` for meshes of at least
+    :data:`PARALLEL_MIN_FACES` faces, else 1. A caller pins the engine to one
+    thread with ``numba.set_num_threads(1)`` or ``NUMBA_NUM_THREADS=1``.
+    """
+    if n_faces < PARALLEL_MIN_FACES:
+        return 1
+    return max(1, min(numba.get_num_threads(), _MAX_CHUNKS))
+
 
 @dataclass(frozen=True, eq=False)
 class MeshGeometry:
@@ -52,7 +75,8 @@ class MeshGeometry:
     with column ``k`` the corner at ``faces[:, k]``; per-vertex arrays have
     length ``n``. Degenerate faces (see :data:`DEGENERATE_TOLERANCE`) have a
     zero unit normal, zero cotangents and zero mixed area, and carry no weight
-    in any transfer.
+    in any transfer. Derived arrays (``face_areas``, ``cotangents``, ``edges``,
+    ...) are properties computed on demand.
     """
 
     vertices: np.ndarray
@@ -69,8 +93,6 @@ class MeshGeometry:
     """(m, 3) dot product of the two edges leaving each corner (``2A_t·cot φ_tp``)."""
     tip_angles: np.ndarray
     """(m, 3) tip angle ``φ_tp`` in [0, π] (paper Fig. 2)."""
-    cotangents: np.ndarray
-    """(m, 3) ``cot φ_tp``; zero on degenerate faces."""
     vertex_normals: np.ndarray
     """(n, 3) unit vertex normals ``n_p`` by the chosen rule."""
     projected_tip_angles: np.ndarray
@@ -98,6 +120,15 @@ class MeshGeometry:
     def face_areas(self) -> np.ndarray:
         """(m,) ``A_t = |N_t|/2``."""
         return 0.5 * self.double_face_areas
+
+    @property
+    def cotangents(self) -> np.ndarray:
+        """(m, 3) ``cot φ_tp = dots/(2A_t)``; zero on degenerate faces (computed on demand;
+        the kernels recompute it per face instead of storing it)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cot = self.corner_dots * (1.0 / self.double_face_areas)[:, None]
+        cot[self.degenerate] = 0.0
+        return cot
 
     @property
     def face_cross(self) -> np.ndarray:
@@ -236,23 +267,41 @@ def mesh_geometry(
     v, f = validate_mesh(vertices, faces)
     rule = {"tip": _k.RULE_ANGLE, "angle": _k.RULE_ANGLE, "area": _k.RULE_AREA, "max": _k.RULE_MAX}
     n = v.shape[0]
+    chunks = parallel_chunks(f.shape[0])
+    parallel = chunks > 1
     (
         double_area,
         corner_dots,
-        cot,
         face_normals,
         degenerate,
         vertex_areas,
         mixed,
         normal_sum,
-    ) = _k.face_basics(v, f, DEGENERATE_TOLERANCE, rule[normals])
+    ) = (
+        _k.face_basics_parallel(v, f, DEGENERATE_TOLERANCE, rule[normals], chunks)
+        if parallel
+        else _k.face_basics(v, f, DEGENERATE_TOLERANCE, rule[normals])
+    )
     # numpy's arctan2 is SIMD-vectorised (several times faster than a scalar loop)
     tip = np.arctan2(double_area[:, None], corner_dots)
-    tip_sums, valid_tip_sums, angle_normal_sum = _k.angle_sums(
-        f, tip, face_normals, degenerate, n, normals in ("tip", "angle")
-    )
+    want_normals = normals in ("tip", "angle")
+
+    def sums(angles: np.ndarray, normals_too: bool) -> tuple[np.ndarray, ...]:
+        if parallel:
+            return _k.angle_sums_parallel(
+                f, angles, face_normals, degenerate, n, normals_too, chunks
+            )
+        return _k.angle_sums(f, angles, face_normals, degenerate, n, normals_too)
+
+    def projected_arguments(block: slice, solid: bool) -> tuple[np.ndarray, ...]:
+        args = (v, f[block], double_area[block], corner_dots[block], degenerate[block], vn, solid)
+        if parallel:
+            return _k.projected_angle_arguments_parallel(*args, chunks)
+        return _k.projected_angle_arguments(*args)
+
+    tip_sums, valid_tip_sums, angle_normal_sum = sums(tip, want_normals)
     has_face = valid_tip_sums > 0.0  # a non-degenerate face has all tip angles > 0
-    if normals in ("tip", "angle"):
+    if want_normals:
         normal_sum = angle_normal_sum
 
     def unit(vectors: np.ndarray) -> np.ndarray:
@@ -266,29 +315,29 @@ def mesh_geometry(
     iterations = int(normal_iterations) if normals == "tip" else 0
     for _ in range(iterations):
         # in blocks of faces, so that the atan2 arguments stay in cache (the
-        # angles themselves are not kept: only their normal sums are needed)
-        normal_sum = np.zeros((n, 3))
+        # angles themselves are not kept: only their normal sums are needed);
+        # the serial path has one running sum, the parallel one a sum per chunk
+        parts = np.zeros((chunks, n, 3))
         for start in range(0, f.shape[0], _BLOCK):
             block = slice(start, start + _BLOCK)
-            y, x, _, _ = _k.projected_angle_arguments(
-                v, f[block], double_area[block], corner_dots[block], degenerate[block], vn, False
-            )
-            _k.add_angle_normals(
-                f[block], np.arctan2(y, x), face_normals[block], degenerate[block], normal_sum
-            )
+            y, x, _, _ = projected_arguments(block, False)
+            block_args = (f[block], np.arctan2(y, x), face_normals[block], degenerate[block])
+            if parallel:
+                _k.add_angle_normals_parallel(*block_args, parts)
+            else:
+                _k.add_angle_normals(*block_args, parts[0])
+        normal_sum = _k.sum_parts(parts) if parallel else parts[0]
         vn = unit(normal_sum)
     phi_p = np.empty((f.shape[0], 3))
     solid_angles = np.empty(f.shape[0])
     for start in range(0, f.shape[0], _BLOCK):
         block = slice(start, start + _BLOCK)
-        y, x, num, den = _k.projected_angle_arguments(
-            v, f[block], double_area[block], corner_dots[block], degenerate[block], vn, True
-        )
+        y, x, num, den = projected_arguments(block, True)
         np.arctan2(y, x, out=phi_p[block])
         np.arctan2(num, den, out=solid_angles[block])
     solid_angles *= 2.0
     solid_angles[degenerate] = 0.0
-    phi_sums, valid_sums, _ = _k.angle_sums(f, phi_p, face_normals, degenerate, n, False)
+    phi_sums, valid_sums, _ = sums(phi_p, False)
     return MeshGeometry(
         vertices=v,
         faces=f,
@@ -297,7 +346,6 @@ def mesh_geometry(
         degenerate=degenerate,
         corner_dots=corner_dots,
         tip_angles=tip,
-        cotangents=cot,
         vertex_normals=vn,
         projected_tip_angles=phi_p,
         solid_angles=solid_angles,

@@ -14,7 +14,7 @@ import numpy as np
 
 from lesioncurv.curvature import _kernels as _k
 from lesioncurv.curvature.derived import principal_curvatures
-from lesioncurv.curvature.geometry import MeshGeometry, mesh_geometry
+from lesioncurv.curvature.geometry import _BLOCK, MeshGeometry, mesh_geometry, parallel_chunks
 
 __all__ = ["METHODS", "WEIGHTINGS", "curvatures", "face_curvatures"]
 
@@ -28,8 +28,12 @@ WEIGHTINGS = ("paper", "area")
 # ----------------------------------------------------------------------------- kernels
 
 
-def _run_kernel(geom: MeshGeometry, weighting: str) -> dict[str, np.ndarray]:
-    """Run the one-pass face kernel: per-face H_t, G_t, ω_t, v_t and per-vertex transfer sums.
+def _run_kernel(
+    geom: MeshGeometry, weighting: str, face_values: bool = False
+) -> dict[str, np.ndarray]:
+    """Run the one-pass face kernel: per-vertex transfer sums and, if ``face_values``,
+    the per-face H_t, G_t, v_t (else those are empty: :func:`curvatures` does not need
+    them stored).
 
     Transfer weights (Eq. 10) are ``φ'_tp`` (``"paper"``) or ``φ'_tp·A_t``
     (``"area"``), zero on degenerate faces. Where a vertex's non-degenerate
@@ -38,12 +42,12 @@ def _run_kernel(geom: MeshGeometry, weighting: str) -> dict[str, np.ndarray]:
     """
     use_tip = (geom.valid_projected_tip_angle_sums <= 0.0) & geom.has_face
     frames = _k.tangent_frames(geom.vertex_normals)
-    H, G, vdir, acc, dir_c, dir_s = _k.face_and_vertex_curvatures(
+    args = (
         geom.vertices,
         geom.faces,
         geom.double_face_areas,
         geom.face_normals,
-        geom.cotangents,
+        geom.corner_dots,
         geom.projected_tip_angles,
         geom.tip_angles,
         geom.degenerate,
@@ -52,7 +56,13 @@ def _run_kernel(geom: MeshGeometry, weighting: str) -> dict[str, np.ndarray]:
         geom.solid_angles,
         use_tip,
         weighting == "area",
+        face_values,
     )
+    chunks = parallel_chunks(geom.n_faces)
+    if chunks > 1:
+        H, G, vdir, acc, dir_c, dir_s = _k.face_and_vertex_curvatures_parallel(*args, chunks)
+    else:
+        H, G, vdir, acc, dir_c, dir_s = _k.face_and_vertex_curvatures(*args)
     return {
         "H": H,
         "G": G,
@@ -86,7 +96,7 @@ def _vertex_directions(geom: MeshGeometry, q: dict[str, np.ndarray]) -> np.ndarr
     ``s_t = sign(v_t · v̂_p)`` (which never decreases ``|v̂_p|``; its fixed
     points are the local maxima of Eq. 22). See docs/methods.md.
     """
-    return _k.vertex_directions(
+    args = (
         geom.faces,
         q["dir_c"],
         q["dir_s"],
@@ -96,6 +106,10 @@ def _vertex_directions(geom: MeshGeometry, q: dict[str, np.ndarray]) -> np.ndarr
         q["s2"],
         q["frames"],
     )
+    chunks = parallel_chunks(geom.n_faces)
+    if chunks > 1:
+        return _k.vertex_directions_parallel(*args, chunks)
+    return _k.vertex_directions(*args)
 
 
 def _concentrated_mean(geom: MeshGeometry) -> np.ndarray:
@@ -105,7 +119,29 @@ def _concentrated_mean(geom: MeshGeometry) -> np.ndarray:
     the two face normals, positive on convex edges; boundary, non-manifold and
     inconsistently oriented edges contribute nothing.
     """
-    total = _k.dihedral_sums(geom.vertices, geom.faces, geom.face_normals, geom.degenerate)
+    v, f, fn, degenerate = geom.vertices, geom.faces, geom.face_normals, geom.degenerate
+    m = geom.n_faces
+    # int32 half-edge indices where they fit: the adjacency is the largest memory of this pass
+    index_type = np.int32 if 3 * m < np.iinfo(np.int32).max else np.int64
+    start = np.zeros(geom.n_vertices + 1, dtype=np.int64)
+    dest = np.empty(3 * m, dtype=index_type)
+    half = np.empty(3 * m, dtype=index_type)
+    _k.half_edge_adjacency(f, start, dest, half)
+    chunks = parallel_chunks(m)
+    # serial: one running sum; parallel: one per chunk, kept across the blocks
+    parts = np.zeros((chunks, geom.n_vertices, 1))
+    # in blocks of faces so that the atan2 arguments stay in cache (as in mesh_geometry)
+    for lo in range(0, m, _BLOCK):
+        hi = min(lo + _BLOCK, m)
+        if chunks > 1:
+            y, x = _k.dihedral_arguments_parallel(
+                v, f, fn, degenerate, start, dest, half, lo, hi, chunks
+            )
+            _k.add_dihedral_sums_parallel(v, f, degenerate, np.arctan2(y, x, out=y), lo, hi, parts)
+        else:
+            y, x = _k.dihedral_arguments(v, f, fn, degenerate, start, dest, half, lo, hi)
+            _k.add_dihedral_sums(v, f, degenerate, np.arctan2(y, x, out=y), lo, hi, parts[0])
+    total = (_k.sum_parts(parts) if chunks > 1 else parts[0])[:, 0]
     return _divide(total, 4.0 * geom.mixed_areas)
 
 
@@ -156,7 +192,7 @@ def face_curvatures(
         if geometry is not None
         else mesh_geometry(vertices, faces, normals=normals, normal_iterations=normal_iterations)
     )
-    q = _run_kernel(geom, "paper")
+    q = _run_kernel(geom, "paper", face_values=True)
     k1, k2 = principal_curvatures(q["H"], q["G"])
     out = {
         "H": q["H"],
