@@ -1,8 +1,10 @@
 """Benchmark: batch throughput with 1 and 2 local workers and a Dask LocalCluster (issue 4),
 and the peak memory of one 512 × 512 × 300 volume holding an organ-size label.
 
-Part (a) writes 200 small phantom cases (random ellipsoids of 8–24 mm semi-axes,
-128 × 128 × 48 voxels of 0.8 × 0.8 × 2 mm, NIfTI) and a PyRadiomics-style cases CSV, then runs
+Part (a) writes 200 phantom cases with ``phantoms.write_cohort`` (smooth,
+lobulated and spiculated lesions of 6–14 mm equivalent radius at clinical
+anisotropic spacings, masks and images as NIfTI, a PyRadiomics-style cases CSV
+with a ``case_id`` and 30-odd parameter columns), then runs
 :func:`lesioncurv.batch.run_batch` with the default configuration (every
 curvature method) and reports cases/s for ``jobs=1``, ``jobs=2`` and a
 ``distributed.LocalCluster`` of 2 single-threaded worker processes (its start-up
@@ -30,7 +32,6 @@ configuration is shown.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import resource
@@ -47,8 +48,6 @@ REPOSITORY = Path(__file__).resolve().parents[1]
 if str(REPOSITORY) not in sys.path:
     sys.path.insert(0, str(REPOSITORY))  # run from a checkout without installing
 
-SMALL_SHAPE = (128, 128, 48)
-SMALL_SPACING = (0.8, 0.8, 2.0)
 BIG_SHAPE = (512, 512, 300)
 BIG_SPACING = (0.7, 0.7, 1.5)
 BIG_SEMI_AXES_MM = (80.0, 60.0, 50.0)  # 4/3·π·abc ≈ 1.0 litre
@@ -93,23 +92,11 @@ def write_nifti(path: Path, labels: np.ndarray, spacing: tuple[float, float, flo
 
 
 def write_small_cases(folder: Path, count: int, *, seed: int = 0) -> Path:
-    """Write ``count`` ellipsoid phantoms and their cases CSV; return the CSV."""
-    generator = np.random.default_rng(seed)
-    extent = np.array(SMALL_SHAPE) * np.array(SMALL_SPACING)
-    rows = [("Image", "Mask", "Label", "phantom")]
-    for number in range(count):
-        semi_axes = generator.uniform(8.0, 24.0, size=3)
-        centre = extent / 2 + generator.uniform(-3, 3, size=3)
-        labels = ellipsoid_mask(
-            SMALL_SHAPE, SMALL_SPACING, semi_axes, random_rotation(generator), centre
-        )
-        name = f"phantom_{number:03d}.nii.gz"
-        write_nifti(folder / name, labels, SMALL_SPACING)
-        rows.append(("", name, "", "ellipsoid"))
-    cases_csv = folder / "cases.csv"
-    with open(cases_csv, "w", newline="") as handle:
-        csv.writer(handle).writerows(rows)
-    return cases_csv
+    """Write a phantoms cohort of at least ``count`` cases (masks, images, cases CSV);
+    return its cases CSV."""
+    from phantoms import CLASSES, write_cohort
+
+    return write_cohort(folder / "cohort", n_per_class=-(-count // len(CLASSES)), seed=seed)
 
 
 def load() -> str:
@@ -169,19 +156,20 @@ def throughput(folder: Path, count: int, *, with_dask: bool, overhead: bool) -> 
     from lesioncurv.rows import extract
 
     started = time.perf_counter()
-    cases = read_cases_csv(write_small_cases(folder, count))
+    cases = read_cases_csv(write_small_cases(folder, count))[:count]
     print(
-        f"(a) {count} phantom cases {SMALL_SHAPE} written in {time.perf_counter() - started:.1f} s"
+        f"(a) {len(cases)} phantom cases (phantoms.write_cohort: smooth, lobulated, spiculated "
+        f"lesions with images) written in {time.perf_counter() - started:.1f} s"
     )
 
     extract(cases[0].mask)  # warm-up: imports, compiled kernels
-    sample = cases[: max(1, len(cases) // 4)]
+    sample = cases[:: max(1, len(cases) // 50)]  # every class
     started = time.perf_counter()
     for case in sample:
-        extract(case.mask, case_id=case.case_id)
+        extract(case.mask, label=case.label, image=case.image, case_id=case.case_id)
     in_process = len(sample) / (time.perf_counter() - started)
     print(
-        f"    extract() in a plain loop in this process, first {len(sample)} cases: "
+        f"    extract() in a plain loop in this process, {len(sample)} of the cases: "
         f"{in_process:6.2f} cases/s ({load()})"
     )
 

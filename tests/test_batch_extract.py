@@ -74,3 +74,18 @@ def test_real_masks_two_workers_equal_one(serial_run, tmp_path):
     summary = run_batch(read_cases_csv(cases_csv), output, jobs=2, progress=False)
     assert (summary.ok, summary.failed) == (2, 3)
     assert read_rows(output) == read_rows(serial)
+
+
+def test_phantoms_cohort_cases_csv_runs_unchanged(tmp_path):
+    phantoms = pytest.importorskip("phantoms")
+    cases_csv = phantoms.write_cohort(tmp_path / "cohort", n_per_class=1, seed=3)
+    cases = read_cases_csv(cases_csv)
+    assert [case.case_id for case in cases] == ["smooth_000", "lobulated_000", "spiculated_000"]
+    summary = run_batch(cases, tmp_path / "features.csv", jobs=2, progress=False)
+    assert (summary.ok, summary.failed) == (3, 0) and summary.all_ok
+    rows = read_rows(tmp_path / "features.csv")
+    with open(cases_csv, newline="") as handle:
+        given = list(csv.DictReader(handle))
+    assert [row["class"] for row in rows] == [case["class"] for case in given]
+    assert [row["voxels"] for row in rows] == [case["voxels"] for case in given]
+    assert all(row["image"].endswith("_image.nii.gz") for row in rows)  # geometry was checked
