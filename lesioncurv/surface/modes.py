@@ -17,6 +17,7 @@ from lesioncurv.surface.conditioning import clear_level
 from lesioncurv.surface.levelset import (
     fine_factors,
     signed_distance,
+    smoothed_fine_field,
     upsample,
 )
 from lesioncurv.surface.marching import binary_surface, level_set_surface
@@ -62,6 +63,30 @@ def _keeps_volume(field: np.ndarray, fine_spacing: np.ndarray, voxel_volume: flo
     return kept >= _MIN_KEPT_VOLUME_FRACTION * voxel_volume
 
 
+class _LesionFields:
+    """The padded lesion and the fields made from it, each computed once and only when asked for."""
+
+    def __init__(
+        self, padded: np.ndarray, spacing: np.ndarray, factors: np.ndarray, order: int
+    ) -> None:
+        self.padded = padded
+        self.spacing = spacing
+        self.factors = factors
+        self.fine_spacing = spacing / factors
+        self.order = order
+        # The inside EDT is both half of the signed distance and the depth the
+        # spicule top-hat opens with: compute it once.
+        self.depth = ndimage.distance_transform_edt(padded, sampling=spacing)
+        self.distance = signed_distance(padded, spacing, inside=self.depth)
+        self._fine: np.ndarray | None = None
+
+    def fine(self) -> np.ndarray:
+        """Return the unsmoothed signed distance interpolated onto the fine grid."""
+        if self._fine is None:
+            self._fine = upsample(self.distance, self.factors, order=self.order)
+        return self._fine
+
+
 def _level_set_mesh(
     region: np.ndarray,
     spacing: np.ndarray,
@@ -71,12 +96,12 @@ def _level_set_mesh(
     interpolation_order: int,
     node_clearance: float,
     relax_iterations: float,
-    shape_field: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+    shape_field: Callable[[_LesionFields], np.ndarray],
 ) -> MeshResult:
     """Return the zero-set mesh of a field built from the region's signed distance on a finer grid.
 
-    ``shape_field(fine_field, padded_region, factors, fine_spacing)`` turns the
-    interpolated signed distance into the field to mesh (smoothing etc.).
+    ``shape_field(fields)`` returns the field to mesh on the fine grid
+    (interpolated signed distance, smoothed etc.).
     """
     target = _auto(fine_spacing_mm, spacing.min())
     factors = fine_factors(spacing, target)
@@ -84,14 +109,13 @@ def _level_set_mesh(
     # Enough background that the smoothed zero set cannot reach the border.
     pad = 2 + np.ceil(3.0 * spread_mm / spacing).astype(np.int64)
     padded = np.pad(region, [(int(p), int(p)) for p in pad])
-    distance = signed_distance(padded, spacing)
-    fine = upsample(distance, factors, order=int(interpolation_order))
-    field = shape_field(fine, padded, factors, fine_spacing)
+    fields = _LesionFields(padded, spacing, factors, int(interpolation_order))
+    field = shape_field(fields)
     # If smoothing erased (nearly) the whole lesion — it is thinner than the
     # smoothing length everywhere — mesh the unsmoothed distance instead.
     fallback = not _keeps_volume(field, fine_spacing, np.count_nonzero(region) * np.prod(spacing))
     if fallback:
-        field = fine
+        field = fields.fine()
     # Keep the border outside whatever the smoothing did.
     field[[0, -1], :, :] = np.minimum(field[[0, -1], :, :], -fine_spacing.min())
     field[:, [0, -1], :] = np.minimum(field[:, [0, -1], :], -fine_spacing.min())
@@ -138,7 +162,7 @@ def _sdf(
         interpolation_order=int(interpolation_order),
         node_clearance=node_clearance,
         relax_iterations=relax_iterations,
-        shape_field=lambda fine, padded, factors, fine_spacing: fine,
+        shape_field=lambda fields: fields.fine(),
     )
 
 
@@ -164,29 +188,30 @@ def _sdf_gauss(
     )
     sigma = min(_auto(sigma_mm, 0.5 * spacing.max()), 0.5 * equivalent_radius)
 
-    def smooth(fine, padded, factors, fine_spacing):
-        widths = sigma / fine_spacing
-        smoothed = ndimage.gaussian_filter(fine, widths, mode="nearest")
-        if shrinkage_correction > 0:
-            # Smoothing a distance field moves its zero set inward by σ²H
-            # (φ_σ ≈ φ + σ²/2·Δφ and Δφ = -2H). Subtract that first-order term.
-            laplacian = sum(
-                ndimage.gaussian_filter(
-                    fine, widths, order=[2 if a == axis else 0 for a in range(3)], mode="nearest"
-                )
-                / fine_spacing[axis] ** 2
-                for axis in range(3)
-            )
-            smoothed = smoothed - shrinkage_correction * 0.5 * sigma**2 * laplacian
+    def smooth(fields: _LesionFields) -> np.ndarray:
+        # Smoothing a distance field moves its zero set inward by σ²H
+        # (φ_σ ≈ φ + σ²/2·Δφ and Δφ = -2H): the first-order term is subtracted.
+        smoothed = smoothed_fine_field(
+            fields.distance,
+            fields.factors,
+            order=fields.order,
+            widths=[sigma / s for s in fields.fine_spacing],
+            fine_spacing=fields.fine_spacing,
+            laplacian_weight=max(float(shrinkage_correction), 0.0) * 0.5 * sigma**2,
+        )
         if detail_margin > 0:
-            smoothed = _keep_detail(smoothed, fine, spacing, fine_spacing, detail_margin)
+            smoothed = _keep_detail(
+                smoothed, fields.fine(), spacing, fields.fine_spacing, detail_margin
+            )
         if thin_width_mm > 0:
             length = _auto(min_length_mm, max(2.0, 1.5 * float(spacing.max())))
-            thin = _thin_protrusions(padded, spacing, width=thin_width_mm, min_length=length)
+            thin = _thin_protrusions(
+                fields.padded, spacing, width=thin_width_mm, min_length=length, depth=fields.depth
+            )
             if thin.any():
                 # The protrusions' own distance, unsmoothed, united with the body.
                 distance = signed_distance(thin, spacing)
-                detail = upsample(distance, factors, order=int(interpolation_order))
+                detail = upsample(distance, fields.factors, order=fields.order)
                 smoothed = np.maximum(smoothed, detail)
         return smoothed
 
@@ -204,7 +229,12 @@ def _sdf_gauss(
 
 
 def _thin_protrusions(
-    region: np.ndarray, spacing: np.ndarray, *, width: float, min_length: float
+    region: np.ndarray,
+    spacing: np.ndarray,
+    *,
+    width: float,
+    min_length: float,
+    depth: np.ndarray | None = None,
 ) -> np.ndarray:
     """Return the voxels of protrusions thinner than ``width`` and longer than ``min_length`` (mm).
 
@@ -214,10 +244,12 @@ def _thin_protrusions(
     connected pieces reaching at least ``min_length`` beyond the opened body
     count as spicules — the staircase corners a smooth body leaves are shorter.
     The kept pieces are grown ``width / 2`` into the body so that they overlap
-    the smoothed body they will be united with.
+    the smoothed body they will be united with. ``depth``, when given, is the
+    already computed EDT of ``region``.
     """
     radius = 0.5 * width
-    depth = ndimage.distance_transform_edt(region, sampling=spacing)
+    if depth is None:
+        depth = ndimage.distance_transform_edt(region, sampling=spacing)
     core = depth > radius
     if not core.any():
         return np.zeros_like(region)
