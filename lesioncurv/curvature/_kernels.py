@@ -219,7 +219,7 @@ def first_face_normals(F, fn, degen, n):
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
 def _angle_sums_range(F, angles, fn, degen, lo, hi, want_normals, acc):
-    """Faces lo:hi of :func:`angle_sums` into ``acc`` (n, 2) or, with normals, (n, 5)."""
+    """Faces lo:hi of :func:`add_angle_sums` into ``acc`` (n, 2) or, with normals, (n, 5)."""
     for t in range(lo, hi):
         good = not degen[t]
         for k in range(3):
@@ -235,29 +235,28 @@ def _angle_sums_range(F, angles, fn, degen, lo, hi, want_normals, acc):
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _split_angle_sums(acc, want_normals):
-    normal_sum = acc[:, 2:].copy() if want_normals else np.zeros((0, 3))
+def split_angle_sums(acc):
+    """Columns of an angle-sum accumulator (n, 2) or (n, 5): ``Σ a_tp`` (all faces),
+    ``Σ a_tp`` (non-degenerate faces), ``Σ a_tp n_t`` ((0, 3) if not accumulated)."""
+    normal_sum = acc[:, 2:].copy() if acc.shape[1] > 2 else np.zeros((0, 3))
     return acc[:, 0].copy(), acc[:, 1].copy(), normal_sum
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def angle_sums(F, angles, fn, degen, n, want_normals):
-    """Per-vertex ``Σ a_tp`` (all faces), ``Σ a_tp`` (non-degenerate faces) and,
-    if ``want_normals``, ``Σ a_tp n_t`` (the angle / tip normal rules)."""
-    acc = np.zeros((n, 5 if want_normals else 2))
-    _angle_sums_range(F, angles, fn, degen, 0, F.shape[0], want_normals, acc)
-    return _split_angle_sums(acc, want_normals)
+def add_angle_sums(F, angles, fn, degen, lo, hi, acc):
+    """Add the angle sums of faces lo:hi to ``acc`` (n, 2), or (n, 5) with the
+    ``Σ a_tp n_t`` of the angle / tip normal rules, in place (see :func:`split_angle_sums`)."""
+    _angle_sums_range(F, angles, fn, degen, lo, hi, acc.shape[1] > 2, acc)
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
-def angle_sums_parallel(F, angles, fn, degen, n, want_normals, chunks):
-    """:func:`angle_sums` over ``chunks`` face ranges in parallel."""
-    m = F.shape[0]
-    parts = np.zeros((chunks, n, 5 if want_normals else 2))
+def add_angle_sums_parallel(F, angles, fn, degen, lo, hi, parts):
+    """:func:`add_angle_sums` into per-chunk sums ``parts`` (chunks, n, 2 or 5), in place."""
+    chunks = parts.shape[0]
+    want_normals = parts.shape[2] > 2
     for c in prange(chunks):
-        lo, hi = _chunk_bounds(m, chunks, c)
-        _angle_sums_range(F, angles, fn, degen, lo, hi, want_normals, parts[c])
-    return _split_angle_sums(sum_parts(parts), want_normals)
+        a, b = _chunk_bounds(hi - lo, chunks, c)
+        _angle_sums_range(F, angles, fn, degen, lo + a, lo + b, want_normals, parts[c])
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)

@@ -45,7 +45,6 @@ DEGENERATE_TOLERANCE = 1e-12
 
 # faces per block of the projected-angle passes (atan2 arguments ≈ 3.5 MiB, kept in cache)
 _BLOCK = 65536
-
 #: Meshes with fewer faces always run the serial kernels: below this size the
 #: thread hand-off and the per-chunk accumulators cost more than a second core
 #: saves (measured in docs/methods.md, "Implementation and speed").
@@ -282,16 +281,18 @@ def mesh_geometry(
         if parallel
         else _k.face_basics(v, f, DEGENERATE_TOLERANCE, rule[normals])
     )
-    # numpy's arctan2 is SIMD-vectorised (several times faster than a scalar loop)
-    tip = np.arctan2(double_area[:, None], corner_dots)
+    m = f.shape[0]
     want_normals = normals in ("tip", "angle")
 
-    def sums(angles: np.ndarray, normals_too: bool) -> tuple[np.ndarray, ...]:
+    def add_sums(angles: np.ndarray, lo: int, hi: int, parts: np.ndarray) -> None:
+        # per-vertex angle sums of faces lo:hi, right after their angles (still in cache)
         if parallel:
-            return _k.angle_sums_parallel(
-                f, angles, face_normals, degenerate, n, normals_too, chunks
-            )
-        return _k.angle_sums(f, angles, face_normals, degenerate, n, normals_too)
+            _k.add_angle_sums_parallel(f, angles, face_normals, degenerate, lo, hi, parts)
+        else:
+            _k.add_angle_sums(f, angles, face_normals, degenerate, lo, hi, parts[0])
+
+    def total(parts: np.ndarray) -> np.ndarray:
+        return _k.sum_parts(parts) if parallel else parts[0]
 
     def projected_arguments(block: slice, solid: bool) -> tuple[np.ndarray, ...]:
         args = (v, f[block], double_area[block], corner_dots[block], degenerate[block], vn, solid)
@@ -299,7 +300,15 @@ def mesh_geometry(
             return _k.projected_angle_arguments_parallel(*args, chunks)
         return _k.projected_angle_arguments(*args)
 
-    tip_sums, valid_tip_sums, angle_normal_sum = sums(tip, want_normals)
+    # numpy's arctan2 is SIMD-vectorised (several times faster than a scalar loop);
+    # all blocked passes: serial, one running sum; parallel, one sum per chunk
+    tip = np.empty((m, 3))
+    parts = np.zeros((chunks, n, 5 if want_normals else 2))
+    for lo in range(0, m, _BLOCK):
+        block = slice(lo, lo + _BLOCK)
+        np.arctan2(double_area[block, None], corner_dots[block], out=tip[block])
+        add_sums(tip, lo, min(lo + _BLOCK, m), parts)
+    tip_sums, valid_tip_sums, angle_normal_sum = _k.split_angle_sums(total(parts))
     has_face = valid_tip_sums > 0.0  # a non-degenerate face has all tip angles > 0
     if want_normals:
         normal_sum = angle_normal_sum
@@ -318,26 +327,27 @@ def mesh_geometry(
         # angles themselves are not kept: only their normal sums are needed);
         # the serial path has one running sum, the parallel one a sum per chunk
         parts = np.zeros((chunks, n, 3))
-        for start in range(0, f.shape[0], _BLOCK):
-            block = slice(start, start + _BLOCK)
+        for lo in range(0, m, _BLOCK):
+            block = slice(lo, lo + _BLOCK)
             y, x, _, _ = projected_arguments(block, False)
             block_args = (f[block], np.arctan2(y, x), face_normals[block], degenerate[block])
             if parallel:
                 _k.add_angle_normals_parallel(*block_args, parts)
             else:
                 _k.add_angle_normals(*block_args, parts[0])
-        normal_sum = _k.sum_parts(parts) if parallel else parts[0]
-        vn = unit(normal_sum)
-    phi_p = np.empty((f.shape[0], 3))
-    solid_angles = np.empty(f.shape[0])
-    for start in range(0, f.shape[0], _BLOCK):
-        block = slice(start, start + _BLOCK)
+        vn = unit(total(parts))
+    phi_p = np.empty((m, 3))
+    solid_angles = np.empty(m)
+    parts = np.zeros((chunks, n, 2))
+    for lo in range(0, m, _BLOCK):
+        block = slice(lo, lo + _BLOCK)
         y, x, num, den = projected_arguments(block, True)
         np.arctan2(y, x, out=phi_p[block])
         np.arctan2(num, den, out=solid_angles[block])
+        add_sums(phi_p, lo, min(lo + _BLOCK, m), parts)
     solid_angles *= 2.0
     solid_angles[degenerate] = 0.0
-    phi_sums, valid_sums, _ = sums(phi_p, False)
+    phi_sums, valid_sums, _ = _k.split_angle_sums(total(parts))
     return MeshGeometry(
         vertices=v,
         faces=f,

@@ -14,7 +14,12 @@ import numpy as np
 
 from lesioncurv.curvature import _kernels as _k
 from lesioncurv.curvature.derived import principal_curvatures
-from lesioncurv.curvature.geometry import _BLOCK, MeshGeometry, mesh_geometry, parallel_chunks
+from lesioncurv.curvature.geometry import (
+    _BLOCK,
+    MeshGeometry,
+    mesh_geometry,
+    parallel_chunks,
+)
 
 __all__ = ["METHODS", "WEIGHTINGS", "curvatures", "face_curvatures"]
 
