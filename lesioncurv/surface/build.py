@@ -24,60 +24,98 @@ _CONNECTIVITY_NEIGHBOURS = {1: 6, 2: 18, 3: 26}
 _MAX_LABEL_FOR_FIND_OBJECTS = 1 << 16
 
 
-def _find_objects(labels: np.ndarray, max_label: int = 0) -> list[tuple[slice, ...] | None]:
-    """Return ``ndimage.find_objects(labels)``, computed in the array's memory order.
+def _memory_order_view(labels: np.ndarray) -> tuple[np.ndarray, list[bool], np.ndarray]:
+    """Return ``(view, flipped, view_axis_of)``: ``labels`` re-indexed in its memory order.
 
-    find_objects is an order of magnitude slower on views whose memory order is
-    not C order (SimpleITK arrays transposed to (i, j, k), flipped canonical
-    views), so it runs on the permuted/flipped view that is C-ordered in
-    memory and the boxes are mapped back: no copy of the volume either way.
+    numpy reductions and find_objects are an order of magnitude slower on
+    views whose memory order is not C order (SimpleITK arrays transposed to
+    (i, j, k), flipped canonical views), so whole-volume passes run on the
+    permuted/flipped view that is C-ordered in memory: no copy either way.
+    Original axis ``a`` is axis ``view_axis_of[a]`` of the view.
     """
     flipped = [stride < 0 for stride in labels.strides]
     unflipped = labels[tuple(slice(None, None, -1) if f else slice(None) for f in flipped)]
     order = np.argsort([-abs(stride) for stride in labels.strides], kind="stable")
-    view_axis_of = np.argsort(order)  # original axis a is axis view_axis_of[a] of the view
-    boxes = ndimage.find_objects(unflipped.transpose(order), max_label=max_label)
+    return unflipped.transpose(order), flipped, np.argsort(order)
 
-    def original(box: tuple[slice, ...] | None) -> tuple[slice, ...] | None:
-        if box is None:
-            return None
-        result = []
-        for axis, size in enumerate(labels.shape):
-            piece = box[view_axis_of[axis]]
-            start, stop = int(piece.start), int(piece.stop)
-            result.append(slice(size - stop, size - start) if flipped[axis] else slice(start, stop))
-        return tuple(result)
 
-    return [original(box) for box in boxes]
+def _nonzero_box(view: np.ndarray) -> tuple[int, tuple[slice, ...]]:
+    """Return ``(largest label, bounding box of the nonzero voxels)`` of a C-ordered 3-D view.
+
+    Two vectorised passes over the volume: the maximum across the slowest
+    axis (a plane) and, within the plane's nonzero rectangle, the maximum of
+    every slab. find_objects then only needs to scan that box.
+    """
+    plane = view.max(axis=0)
+    largest = int(plane.max())
+    if largest <= 0:
+        return largest, tuple(slice(0, 0) for _ in range(3))
+    rows = np.flatnonzero(plane.max(axis=1) > 0)
+    columns = np.flatnonzero(plane.max(axis=0) > 0)
+    box_1 = slice(int(rows[0]), int(rows[-1]) + 1)
+    box_2 = slice(int(columns[0]), int(columns[-1]) + 1)
+    slabs = np.flatnonzero(view[:, box_1, box_2].reshape(view.shape[0], -1).max(axis=1) > 0)
+    return largest, (slice(int(slabs[0]), int(slabs[-1]) + 1), box_1, box_2)
+
+
+def _to_original(
+    box: tuple[slice, ...],
+    offset: tuple[slice, ...],
+    shape: tuple[int, ...],
+    flipped: list[bool],
+    view_axis_of: np.ndarray,
+) -> tuple[slice, ...]:
+    """Map a box of the cropped memory-order view back to the original array's indices."""
+    result = []
+    for axis, size in enumerate(shape):
+        view_axis = int(view_axis_of[axis])
+        start = int(box[view_axis].start) + int(offset[view_axis].start)
+        stop = int(box[view_axis].stop) + int(offset[view_axis].start)
+        result.append(slice(size - stop, size - start) if flipped[axis] else slice(start, stop))
+    return tuple(result)
 
 
 def _label_boxes(
     labels: np.ndarray, wanted: int | None, source: str
 ) -> dict[int, tuple[slice, ...]]:
-    """Return the bounding box of every nonzero label (or of ``wanted`` only)."""
-    largest = int(labels.max()) if labels.size else 0
+    """Return the bounding box of every nonzero label (or of ``wanted`` only).
+
+    The volume is scanned once (in memory order) for its largest label and the
+    box holding every nonzero voxel; the per-label search runs in that box.
+    """
+    if labels.size == 0:
+        raise LabelError(f"{source}: mask is empty (no nonzero label)")
+    view, flipped, view_axis_of = _memory_order_view(labels)
+    largest, nonzero = _nonzero_box(view)
     if wanted is not None and (wanted <= 0 or wanted > largest):
         raise LabelError(_absent_message(wanted, labels, source))
     if largest == 0:
         raise LabelError(f"{source}: mask is empty (no nonzero label)")
+    crop = view[nonzero]
+
+    def original(box: tuple[slice, ...]) -> tuple[slice, ...]:
+        return _to_original(box, nonzero, labels.shape, flipped, view_axis_of)
+
+    def index_box(index: tuple[np.ndarray, ...]) -> tuple[slice, ...]:
+        return original(tuple(slice(int(i.min()), int(i.max()) + 1) for i in index))
+
     if wanted is not None and wanted <= _MAX_LABEL_FOR_FIND_OBJECTS:
-        box = _find_objects(labels, max_label=wanted)[wanted - 1]
+        box = ndimage.find_objects(crop, max_label=wanted)[wanted - 1]
         if box is None:
             raise LabelError(_absent_message(wanted, labels, source))
-        return {wanted: box}
+        return {wanted: original(box)}
     if wanted is not None:
-        index = np.nonzero(np.equal(labels, wanted))
+        index = np.nonzero(np.equal(crop, wanted))
         if len(index[0]) == 0:
             raise LabelError(_absent_message(wanted, labels, source))
-        return {wanted: tuple(slice(int(i.min()), int(i.max()) + 1) for i in index)}
+        return {wanted: index_box(index)}
     if largest <= _MAX_LABEL_FOR_FIND_OBJECTS:
-        boxes = _find_objects(labels)
-        return {value + 1: box for value, box in enumerate(boxes) if box is not None}
+        boxes = ndimage.find_objects(crop)
+        return {value + 1: original(box) for value, box in enumerate(boxes) if box is not None}
     result = {}
-    for value in np.unique(labels):
+    for value in np.unique(crop):
         if value != 0:
-            index = np.nonzero(labels == value)
-            result[int(value)] = tuple(slice(int(i.min()), int(i.max()) + 1) for i in index)
+            result[int(value)] = index_box(np.nonzero(crop == value))
     return result
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sparse
+from numba import njit
 from scipy import ndimage
 from scipy.sparse.csgraph import connected_components
 
@@ -23,11 +24,78 @@ from lesioncurv.surface.smoothing import face_normals, revert_folds, umbrella_op
 __all__ = ["FieldSampler", "relax_onto_level_set"]
 
 
+@njit(cache=True, error_model="numpy")
+def _difference_nodes(index: int, n: int) -> tuple[int, int, float]:
+    """Return ``(lo, hi, divisor)`` of ``np.gradient`` (edge order 1) at ``index`` of ``n``."""
+    if index == 0:
+        return 0, 1, 1.0
+    if index == n - 1:
+        return n - 2, n - 1, 1.0
+    return index - 1, index + 1, 2.0
+
+
+@njit(cache=True, error_model="numpy")
+def _cell(x: float, n: int) -> tuple[int, float]:
+    """Return ``(lower node, fraction)`` of ``x`` clamped onto ``n`` nodes ("nearest" mode)."""
+    x = min(max(x, 0.0), n - 1.0)
+    lower = min(int(np.floor(x)), n - 2)
+    return lower, x - lower
+
+
+@njit(cache=True, error_model="numpy")
+def _sample_trilinear(
+    field: np.ndarray, points: np.ndarray, want_values: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return the trilinear field and trilinear central-difference gradient at ``points``.
+
+    The same numbers as ``map_coordinates(field, order=1, mode="nearest")`` and
+    ``map_coordinates(np.gradient(field)[a], order=1, mode="nearest")`` (up to
+    the order of the additions), in one pass and without the gradient volumes.
+    """
+    count = points.shape[0]
+    nx, ny, nz = field.shape
+    values = np.empty(count if want_values else 0)
+    gradients = np.empty((count, 3))
+    for p in range(count):
+        bx, fx = _cell(points[p, 0], nx)
+        by, fy = _cell(points[p, 1], ny)
+        bz, fz = _cell(points[p, 2], nz)
+        value = 0.0
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
+        for di in range(2):
+            i = bx + di
+            wx = fx if di else 1.0 - fx
+            xlo, xhi, xdiv = _difference_nodes(i, nx)
+            for dj in range(2):
+                j = by + dj
+                wxy = wx * (fy if dj else 1.0 - fy)
+                ylo, yhi, ydiv = _difference_nodes(j, ny)
+                for dk in range(2):
+                    k = bz + dk
+                    weight = wxy * (fz if dk else 1.0 - fz)
+                    zlo, zhi, zdiv = _difference_nodes(k, nz)
+                    if want_values:
+                        value += weight * field[i, j, k]
+                    g0 += weight * ((field[xhi, j, k] - field[xlo, j, k]) / xdiv)
+                    g1 += weight * ((field[i, yhi, k] - field[i, ylo, k]) / ydiv)
+                    g2 += weight * ((field[i, j, zhi] - field[i, j, zlo]) / zdiv)
+        if want_values:
+            values[p] = value
+        gradients[p, 0] = g0
+        gradients[p, 1] = g1
+        gradients[p, 2] = g2
+    return values, gradients
+
+
 class FieldSampler:
     """Samples a scalar field (trilinear or spline) and its gradient at fractional grid indices."""
 
     def __init__(self, field: np.ndarray, *, order: int = 1) -> None:
-        self.field = np.asarray(field, dtype=np.float64)
+        self.field = np.ascontiguousarray(field, dtype=np.float64)
+        if min(self.field.shape) < 2:
+            raise ValueError(f"field must have at least 2 nodes per axis, got {self.field.shape}")
         # Trilinear (order 1) is the interpolant marching cubes itself assumes;
         # a cubic spline's zero set strays from it where the field has
         # grid-scale detail (single voxels), and the projection then balloons.
@@ -37,27 +105,33 @@ class FieldSampler:
             if self.order == 1
             else ndimage.spline_filter(self.field, order=self.order, mode="nearest")
         )
-        self.gradient = [np.asarray(g) for g in np.gradient(self.field)]
 
     def value(self, points: np.ndarray) -> np.ndarray:
         """Return the field at ``points`` (k, 3) in index units."""
+        if self.order == 1:
+            return self.value_and_grad(points)[0]
         return ndimage.map_coordinates(
             self.coefficients, points.T, order=self.order, mode="nearest", prefilter=False
         )
 
     def grad(self, points: np.ndarray) -> np.ndarray:
         """Return the field gradient (per index unit) at ``points`` (k, 3), trilinear."""
-        return np.stack(
-            [ndimage.map_coordinates(g, points.T, order=1, mode="nearest") for g in self.gradient],
-            axis=1,
-        )
+        points = np.ascontiguousarray(points, dtype=np.float64)
+        return _sample_trilinear(self.field, points, False)[1]
+
+    def value_and_grad(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(value(points), grad(points))``, in one pass when the field is trilinear."""
+        if self.order != 1:
+            return self.value(points), self.grad(points)
+        points = np.ascontiguousarray(points, dtype=np.float64)
+        return _sample_trilinear(self.field, points, True)
 
     def project(self, points: np.ndarray, *, level: float = 0.0, steps: int = 2) -> np.ndarray:
         """Return ``points`` moved along the gradient onto ``field == level`` (Newton steps)."""
         for _ in range(steps):
-            gradient = self.grad(points)
+            value, gradient = self.value_and_grad(points)
             squared = np.maximum(np.einsum("ij,ij->i", gradient, gradient), 1e-12)
-            offset = (self.value(points) - level) / squared
+            offset = (value - level) / squared
             points = points - offset[:, None] * gradient
         return points
 

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sparse
+from numba import njit
 from scipy.sparse.csgraph import connected_components
 
 __all__ = [
@@ -50,12 +51,66 @@ def edge_face_counts(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
     edge in its ``(low, high)`` direction. A closed, consistently oriented
     manifold has every undirected count 2 and every directed count 1.
     """
+    faces = np.asarray(faces, dtype=np.int64)
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     low_high = np.sort(directed, axis=1)
     forward = (directed[:, 0] == low_high[:, 0]).astype(np.int64)
-    edges, inverse, counts = np.unique(low_high, axis=0, return_inverse=True, return_counts=True)
+    # One int64 key per edge, ordered like (low, high) lexicographically: a 1-D
+    # unique is many times faster than np.unique(..., axis=0).
+    stride = int(faces.max()) + 1 if faces.size else 1
+    keys, inverse, counts = np.unique(
+        low_high[:, 0] * stride + low_high[:, 1], return_inverse=True, return_counts=True
+    )
+    edges = np.stack([keys // stride, keys % stride], axis=1)
     directed_counts = np.bincount(inverse.reshape(-1), weights=forward, minlength=len(edges))
     return edges, counts, directed_counts.astype(np.int64)
+
+
+@njit(cache=True)
+def _count_cycles(successor: np.ndarray, vertex_of: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Return, per vertex, how many cycles of the permutation ``successor`` start at its corners."""
+    fans = np.zeros(n_vertices, dtype=np.int64)
+    seen = np.zeros(len(successor), dtype=np.bool_)
+    for start in range(len(successor)):
+        if seen[start]:
+            continue
+        fans[vertex_of[start]] += 1
+        corner = start
+        while not seen[corner]:
+            seen[corner] = True
+            corner = successor[corner]
+    return fans
+
+
+def _fans_of_oriented_manifold(faces: np.ndarray, n_vertices: int) -> np.ndarray | None:
+    """Return the fans per vertex when every edge is in two faces, once each way; else None.
+
+    On such a mesh the corners round a vertex form cycles: from the corner of
+    ``v`` whose face leaves ``v`` towards ``b``, the next corner is ``v``'s in
+    the face that holds the directed edge ``(b, v)``. Each cycle is one fan.
+    The same two sorts serve the edge check and the cycles.
+    """
+    tails = faces.reshape(-1)  # directed edge 3f+i goes from corner i to corner i+1 of face f
+    heads = faces[:, [1, 2, 0]].reshape(-1)
+    stride = np.int64(n_vertices)
+    keys = tails * stride + heads
+    reverse = heads * stride + tails
+    by_key = np.argsort(keys)
+    by_reverse = np.argsort(reverse)
+    sorted_keys = keys[by_key]
+    # No directed edge twice, and the directed edges are exactly their own
+    # reverses: then each undirected edge is in two faces, once each way.
+    if np.any(sorted_keys[1:] == sorted_keys[:-1]) or not np.array_equal(
+        sorted_keys, reverse[by_reverse]
+    ):
+        return None
+    # partner[e] is the edge that runs back along edge e.
+    partner = np.empty_like(by_key)
+    partner[by_reverse] = by_key
+    # Corner 3f+i (vertex v, the tail of edge 3f+i towards b): its successor
+    # is v's corner in the face of edge (b, v), the corner after that edge's tail.
+    successor = (partner // 3) * 3 + (partner % 3 + 1) % 3
+    return _count_cycles(successor, tails, n_vertices)
 
 
 def fans_per_vertex(faces: np.ndarray, n_vertices: int) -> np.ndarray:
@@ -112,8 +167,15 @@ def manifold_report(vertices: np.ndarray, faces: np.ndarray) -> ManifoldReport:
     degenerate = (
         (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 2] == faces[:, 0])
     )
-    _, counts, directed = edge_face_counts(faces)
-    fans = fans_per_vertex(faces, len(vertices))
+    fans = None
+    if len(faces) and not np.any(degenerate) and 0 <= faces.min() and faces.max() < len(vertices):
+        # Fast path for the expected case, a closed oriented manifold.
+        fans = _fans_of_oriented_manifold(faces, len(vertices))
+    if fans is not None:
+        counts = directed = np.empty(0, dtype=np.int64)  # all edges verified good
+    else:
+        _, counts, directed = edge_face_counts(faces)
+        fans = fans_per_vertex(faces, len(vertices))
     return ManifoldReport(
         boundary_edges=int(np.count_nonzero(counts == 1)),
         overshared_edges=int(np.count_nonzero(counts > 2)),
