@@ -24,10 +24,12 @@ from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 from scipy.interpolate import CubicSpline
 
 __all__ = [
+    "distance_to_background",
     "fine_factors",
     "signed_distance",
     "smoothed_fine_field",
@@ -36,6 +38,117 @@ __all__ = [
 
 # scipy.ndimage.gaussian_filter's default kernel half-width, in sigmas.
 _GAUSSIAN_TRUNCATE = 4.0
+
+
+@njit(cache=True, error_model="numpy")
+def _lower_envelope(
+    values: np.ndarray, step: float, out: np.ndarray, nodes: np.ndarray, bounds: np.ndarray
+) -> None:
+    """Write ``min_p (step·(q − p))² + values[p]`` for every q (one line, inf = no feature).
+
+    Felzenszwalb & Huttenlocher's lower envelope of parabolas; ``nodes`` and
+    ``bounds`` are scratch arrays of at least ``n`` and ``n + 1`` entries.
+    """
+    n = values.shape[0]
+    count = 0
+    for q in range(n):
+        if np.isinf(values[q]):
+            continue
+        position = step * q
+        height = values[q] + position * position
+        if count == 0:
+            nodes[0] = q
+            bounds[0] = -np.inf
+            bounds[1] = np.inf
+            count = 1
+            continue
+        while True:
+            p = nodes[count - 1]
+            other = step * p
+            crossing = (height - (values[p] + other * other)) / (2.0 * (position - other))
+            if crossing <= bounds[count - 1]:
+                count -= 1  # never below 1: bounds[0] is -inf
+            else:
+                break
+        nodes[count] = q
+        bounds[count] = crossing
+        bounds[count + 1] = np.inf
+        count += 1
+    if count == 0:
+        out[:] = np.inf
+        return
+    j = 0
+    for q in range(n):
+        position = step * q
+        while bounds[j + 1] < position:
+            j += 1
+        p = nodes[j]
+        offset = step * (q - p)
+        out[q] = offset * offset + values[p]
+
+
+@njit(cache=True, error_model="numpy")
+def _squared_distance_to_background(mask: np.ndarray, spacing: np.ndarray) -> np.ndarray:
+    """Return the exact squared Euclidean distance (mm²) of every voxel to the nearest False one.
+
+    Separable: the distance along axis 0 first (a forward and a backward
+    scan), then the lower envelope along axes 1 and 2. The squares are added
+    in axis order 0, 1, 2, as scipy's ``distance_transform_edt`` adds them.
+    """
+    nx, ny, nz = mask.shape
+    squared = np.empty((nx, ny, nz))
+    step = spacing[0]
+    last = np.full((ny, nz), -1, dtype=np.int64)
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if not mask[i, j, k]:
+                    last[j, k] = i
+                    squared[i, j, k] = 0.0
+                elif last[j, k] < 0:
+                    squared[i, j, k] = np.inf
+                else:
+                    offset = step * (i - last[j, k])
+                    squared[i, j, k] = offset * offset
+    last[:, :] = -1
+    for i in range(nx - 1, -1, -1):
+        for j in range(ny):
+            for k in range(nz):
+                if not mask[i, j, k]:
+                    last[j, k] = i
+                elif last[j, k] >= 0:
+                    offset = step * (last[j, k] - i)
+                    squared[i, j, k] = min(squared[i, j, k], offset * offset)
+    size = max(ny, nz)
+    line = np.empty(size)
+    out = np.empty(size)
+    nodes = np.empty(size, dtype=np.int64)
+    bounds = np.empty(size + 1)
+    for i in range(nx):
+        for k in range(nz):
+            for j in range(ny):
+                line[j] = squared[i, j, k]
+            _lower_envelope(line[:ny], spacing[1], out[:ny], nodes, bounds)
+            for j in range(ny):
+                squared[i, j, k] = out[j]
+        for j in range(ny):
+            _lower_envelope(squared[i, j, :], spacing[2], out[:nz], nodes, bounds)
+            squared[i, j, :] = out[:nz]
+    return squared
+
+
+def distance_to_background(mask: np.ndarray, spacing: np.ndarray) -> np.ndarray:
+    """Return ``ndimage.distance_transform_edt(mask, sampling=spacing)`` (float64, mm).
+
+    An exact separable transform (no feature indices), several times faster
+    than scipy's; the same distances up to rounding. A mask without any
+    background voxel is left to scipy (its convention there is its own).
+    """
+    mask = np.ascontiguousarray(mask, dtype=bool)
+    if mask.ndim != 3 or mask.all():
+        return np.asarray(ndimage.distance_transform_edt(mask, sampling=spacing), dtype=np.float64)
+    squared = _squared_distance_to_background(mask, np.asarray(spacing, dtype=np.float64))
+    return np.sqrt(squared, out=squared)
 
 
 def signed_distance(
@@ -50,9 +163,9 @@ def signed_distance(
     ``inside``, when given, is the already computed EDT of ``region``.
     """
     if inside is None:
-        inside = ndimage.distance_transform_edt(region, sampling=spacing)
-    outside = ndimage.distance_transform_edt(~region, sampling=spacing)
-    return np.asarray(inside, dtype=np.float64) - np.asarray(outside, dtype=np.float64)
+        inside = distance_to_background(region, spacing)
+    outside = distance_to_background(~region, spacing)
+    return np.asarray(inside, dtype=np.float64) - outside
 
 
 def fine_factors(spacing: np.ndarray, target_spacing: float) -> np.ndarray:

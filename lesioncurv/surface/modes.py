@@ -15,6 +15,7 @@ from scipy import ndimage
 
 from lesioncurv.surface.conditioning import clear_level
 from lesioncurv.surface.levelset import (
+    distance_to_background,
     fine_factors,
     signed_distance,
     smoothed_fine_field,
@@ -76,7 +77,7 @@ class _LesionFields:
         self.order = order
         # The inside EDT is both half of the signed distance and the depth the
         # spicule top-hat opens with: compute it once.
-        self.depth = ndimage.distance_transform_edt(padded, sampling=spacing)
+        self.depth = distance_to_background(padded, spacing)
         self.distance = signed_distance(padded, spacing, inside=self.depth)
         self._fine: np.ndarray | None = None
 
@@ -249,21 +250,21 @@ def _thin_protrusions(
     """
     radius = 0.5 * width
     if depth is None:
-        depth = ndimage.distance_transform_edt(region, sampling=spacing)
+        depth = distance_to_background(region, spacing)
     core = depth > radius
     if not core.any():
         return np.zeros_like(region)
-    opened = (ndimage.distance_transform_edt(~core, sampling=spacing) <= radius) & region
+    opened = (distance_to_background(~core, spacing) <= radius) & region
     thin = region & ~opened
     numbered, count = ndimage.label(thin, structure=np.ones((3, 3, 3), dtype=bool))
     if count == 0:
         return thin
-    reach = ndimage.distance_transform_edt(~opened, sampling=spacing)
+    reach = distance_to_background(~opened, spacing)
     longest = np.asarray(ndimage.maximum(reach, labels=numbered, index=np.arange(1, count + 1)))
     kept = np.isin(numbered, 1 + np.flatnonzero(longest >= min_length))
     if not kept.any():
         return kept
-    near = ndimage.distance_transform_edt(~kept, sampling=spacing) <= radius
+    near = distance_to_background(~kept, spacing) <= radius
     return kept | (near & region)
 
 
