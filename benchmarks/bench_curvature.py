@@ -8,7 +8,11 @@ Prints, never asserts. Run from the repository root::
 
 Every timing is the median of ``--runs`` runs (default 5) in this one process;
 ratios to VTK's ``vtkCurvatures`` (mean + Gaussian) are what count on a shared
-machine. Peak extra memory is measured in a fresh child process per size as
+machine. The headline line alternates ``curvatures(...)`` on one thread
+(``numba.set_num_threads(1)``), on all numba threads, and VTK, and prints the
+minimum and median of each (meshes below
+``lesioncurv.curvature.geometry.PARALLEL_MIN_FACES`` faces run the serial
+kernels either way). Peak extra memory is measured in a fresh child process per size as
 the rise of the peak resident set size (``VmHWM``, reset through
 ``/proc/self/clear_refs``) during one ``curvatures(...)`` call; numba's
 allocations are invisible to ``tracemalloc``, so RSS is used.
@@ -25,12 +29,14 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numba
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from lesioncurv.curvature import METHODS, curvatures, mesh_geometry  # noqa: E402
+from lesioncurv.curvature.geometry import PARALLEL_MIN_FACES  # noqa: E402
 from phantoms.meshes import torus  # noqa: E402
 
 
@@ -51,16 +57,30 @@ def median_time(fn: Callable[[], object], runs: int) -> tuple[float, float]:
     return statistics.median(wall), statistics.median(cpu)
 
 
-def interleaved(a: Callable[[], object], b: Callable[[], object], runs: int) -> list[float]:
-    """Alternate ``a`` and ``b``; return medians ``[a_wall, a_cpu, b_wall, b_cpu]``."""
-    samples: list[list[float]] = [[], [], [], []]
+def interleaved(fns: dict[str, Callable[[], object]], runs: int) -> dict[str, list[list[float]]]:
+    """Alternate the callables ``runs`` times; return per name ``[wall samples, cpu samples]``."""
+    samples: dict[str, list[list[float]]] = {name: [[], []] for name in fns}
     for _ in range(runs):
-        for j, fn in enumerate((a, b)):
+        for name, fn in fns.items():
             t0, c0 = time.perf_counter(), time.process_time()
             fn()
-            samples[2 * j].append(time.perf_counter() - t0)
-            samples[2 * j + 1].append(time.process_time() - c0)
-    return [statistics.median(x) for x in samples]
+            samples[name][0].append(time.perf_counter() - t0)
+            samples[name][1].append(time.process_time() - c0)
+    return samples
+
+
+def with_threads(threads: int, fn: Callable[[], object]) -> Callable[[], object]:
+    """Return ``fn`` run with ``numba.set_num_threads(threads)`` (restored afterwards)."""
+
+    def run() -> object:
+        before = numba.get_num_threads()
+        numba.set_num_threads(threads)
+        try:
+            return fn()
+        finally:
+            numba.set_num_threads(before)
+
+    return run
 
 
 def vtk_polydata(v: np.ndarray, f: np.ndarray) -> object:
@@ -124,7 +144,12 @@ def peak_memory_child(n_faces: int) -> None:
     print(f"{peak - base} {kept} {int(reset)} {len(f)}")
 
 
-def cold_start(n_faces: int, repeats: int) -> None:
+def cold_start(n_faces: int, repeats: int, cache_dir: str | None = None) -> None:
+    """Time import and the first two ``curvatures()`` calls in fresh processes.
+
+    ``cache_dir``: a ``NUMBA_CACHE_DIR`` for the children; a fresh empty one
+    makes the first child compile every kernel it uses (the first run after
+    installation), the following children load what it cached."""
     code = (
         "import time; t0 = time.perf_counter();"
         "import numpy as np; import lesioncurv.curvature as c; t1 = time.perf_counter();"
@@ -135,11 +160,26 @@ def cold_start(n_faces: int, repeats: int) -> None:
     )
     b = max(3, round(np.sqrt(n_faces / 4.0)))
     code = code.format(a=2 * b, b=b)
-    print(f"\ncold start, {2 * 2 * b * b} faces, fresh process each (numba cache=True):")
+    env = dict(os.environ)
+    where = "the package's __pycache__"
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+        where = f"NUMBA_CACHE_DIR={cache_dir}, empty before the first child"
+    path = (
+        "parallel" if 4 * b * b >= PARALLEL_MIN_FACES and numba.get_num_threads() > 1 else "serial"
+    )
+    print(
+        f"\ncold start, {4 * b * b} faces ({path} kernels), fresh process each, cache in {where}:"
+    )
     print("  import lesioncurv.curvature [s] | first curvatures() [s] | second call [s]")
     for _ in range(repeats):
         out = subprocess.run(
-            [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+            [sys.executable, "-c", code],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+            env=env,
         ).stdout.split()
         print(f"  {out[0]:>8} | {out[1]:>8} | {out[2]:>8}")
 
@@ -157,8 +197,15 @@ def main() -> None:
         peak_memory_child(args.memory_child)
         return
     if args.cold_start:
+        import tempfile
+
         cold_start(10_000, 3)
         cold_start(100, 3)
+        cold_start(300_000, 3)
+        with tempfile.TemporaryDirectory() as empty:
+            cold_start(10_000, 2, empty)
+        with tempfile.TemporaryDirectory() as empty:
+            cold_start(300_000, 2, empty)
         return
 
     try:
@@ -173,6 +220,14 @@ def main() -> None:
     print(f"OPENBLAS_CORETYPE={coretype} OPENBLAS_L2_SIZE={l2} blas={blas}")
     v0, f0 = torus_with_faces(200)
     curvatures(v0, f0)  # compile / load the numba cache before timing
+    v0, f0 = torus_with_faces(PARALLEL_MIN_FACES)
+    curvatures(v0, f0)  # the same for the parallel kernels
+    print(
+        f"numba {numba.__version__}, threading layer {numba.threading_layer()},"
+        f" {numba.get_num_threads()} threads, parallel kernels from {PARALLEL_MIN_FACES} faces"
+        f" (NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS')}); load average"
+        f" {' '.join(f'{x:.1f}' for x in os.getloadavg())}"
+    )
 
     for n_faces in args.sizes:
         bench_size(n_faces, args)
@@ -197,11 +252,19 @@ def bench_size(n_faces: int, args: argparse.Namespace) -> None:
     ours = rows["curvatures(...) all methods + directions"]
     reference = None
     headline = None
+    threads = numba.get_num_threads()
     try:
         poly = vtk_polydata(v, f)
         reference = median_time(lambda: vtk_mean_gaussian(poly), args.runs)
         rows["VTK vtkCurvatures mean + Gaussian"] = reference
-        headline = interleaved(lambda: curvatures(v, f), lambda: vtk_mean_gaussian(poly), args.runs)
+        headline = interleaved(
+            {
+                "curvatures, 1 thread": with_threads(1, lambda: curvatures(v, f)),
+                f"curvatures, {threads} threads": with_threads(threads, lambda: curvatures(v, f)),
+                "VTK mean + Gaussian": lambda: vtk_mean_gaussian(poly),
+            },
+            args.runs,
+        )
     except ImportError:
         print("  (vtk not installed)")
     try:
@@ -234,12 +297,16 @@ def bench_size(n_faces: int, args: argparse.Namespace) -> None:
         vs_vtk = f"{wall / reference[0]:8.2f}" if reference else "       -"
         print(f"  {name:{width}}   {wall:8.4f}  {cpu:8.4f}  {vs_vtk}  {wall / ours[0]:8.2f}")
     if headline:
-        w_ours, c_ours, w_vtk, c_vtk = headline
-        print(
-            f"  --> interleaved, median of {args.runs}: curvatures(all) {w_ours:.3f} s wall"
-            f" / {c_ours:.3f} s cpu; VTK mean+Gaussian {w_vtk:.3f} s wall / {c_vtk:.3f} s cpu;"
-            f" ratio {w_ours / w_vtk:.2f} (wall), {c_ours / c_vtk:.2f} (cpu)"
-        )
+        vtk_walls, vtk_cpus = headline["VTK mean + Gaussian"]
+        med = statistics.median
+        print(f"  --> interleaved, {args.runs} runs each (min / median):")
+        for label, (walls, cpus) in headline.items():
+            print(
+                f"      {label:22s} wall {min(walls):.4f} / {med(walls):.4f} s"
+                f"  cpu {min(cpus):.4f} / {med(cpus):.4f} s  ratio to VTK:"
+                f" wall {min(walls) / min(vtk_walls):.2f} / {med(walls) / med(vtk_walls):.2f},"
+                f" cpu {min(cpus) / min(vtk_cpus):.2f} / {med(cpus) / med(vtk_cpus):.2f}"
+            )
     if not args.no_memory:
         out = subprocess.run(
             [sys.executable, __file__, "--memory-child", str(n_faces)],

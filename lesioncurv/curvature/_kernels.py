@@ -45,18 +45,18 @@ def _chunk_bounds(m, chunks, c):
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
 def sum_parts(parts):
-    """Per-vertex sum over the chunk axis of ``parts`` (chunks, n, c), in chunk order.
+    """Per-vertex sum over the chunk axis of ``parts`` (chunks, n, c), in chunk order, into
+    ``parts[0]`` (returned; no fresh array to page in).
 
     Chunk 0 comes first, so a vertex touched by one chunk only keeps its exact sum."""
     chunks, n, channels = parts.shape
-    out = np.empty((n, channels))
     for p in prange(n):
         for j in range(channels):
             s = parts[0, p, j]
             for c in range(1, chunks):
                 s += parts[c, p, j]
-            out[p, j] = s
-    return out
+            parts[0, p, j] = s
+    return parts[0]
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
