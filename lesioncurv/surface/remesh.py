@@ -19,7 +19,11 @@ from numba import njit
 from scipy import ndimage
 from scipy.sparse.csgraph import connected_components
 
-from lesioncurv.surface.smoothing import face_normals, revert_folds, umbrella_operator
+from lesioncurv.surface.smoothing import (
+    face_normals,
+    revert_folds_with_normals,
+    umbrella_operator,
+)
 
 __all__ = ["FieldSampler", "relax_onto_level_set"]
 
@@ -166,29 +170,79 @@ def relax_onto_level_set(
     max_shift : float
         Largest move per sweep in grid nodes (keeps the projection local).
     """
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    metric = np.asarray(metric, dtype=np.float64)
     umbrella = umbrella_operator(faces, len(vertices))
-    world = vertices * metric
+    world = np.ascontiguousarray(vertices * metric)
     start = world.copy()
     reference = face_normals(world, faces)
+    normals = reference
+    limit = max_shift * float(metric.min())
+    bound = float(metric.min())
     for _ in range(int(iterations)):
-        gradient = sampler.grad(world / metric) / metric  # per mm
-        normal = gradient / np.maximum(np.linalg.norm(gradient, axis=1, keepdims=True), 1e-12)
-        move = umbrella @ world - world
-        move -= np.einsum("ij,ij->i", move, normal)[:, None] * normal
-        move *= step
-        limit = max_shift * metric.min()
-        length = np.linalg.norm(move, axis=1, keepdims=True)
-        move *= np.minimum(1.0, limit / np.maximum(length, 1e-12))
-        proposed = sampler.project((world + move) / metric) * metric
+        target = _tangential_target(
+            world, umbrella @ world, sampler.grad(world / metric), metric, step, limit
+        )
+        proposed = sampler.project(target) * metric
         # Newton steps can jump where the field is thin or flat: keep every
         # vertex within one fine node of where marching cubes put it, and
         # undo any move that folds a face.
-        shift = proposed - start
-        shift_length = np.linalg.norm(shift, axis=1, keepdims=True)
-        bound = metric.min()
-        proposed = start + shift * np.minimum(1.0, bound / np.maximum(shift_length, 1e-12))
-        world = revert_folds(world, proposed, faces, reference)
+        proposed = _within(start, proposed, bound)
+        world, normals = revert_folds_with_normals(
+            world, proposed, faces, reference, previous_normals=normals
+        )
     return _revert_changed_shells(start, world, faces) / metric
+
+
+@njit(cache=True, error_model="numpy")
+def _tangential_target(
+    world: np.ndarray,
+    neighbour_mean: np.ndarray,
+    index_gradient: np.ndarray,
+    metric: np.ndarray,
+    step: float,
+    limit: float,
+) -> np.ndarray:
+    """Return (index units) each vertex moved ``step`` of the way towards its neighbour mean.
+
+    The move is tangential: projected onto the plane normal to the field gradient (per
+    mm) and shortened to at most ``limit`` mm.
+    """
+    target = np.empty_like(world)
+    for v in range(world.shape[0]):
+        g0 = index_gradient[v, 0] / metric[0]
+        g1 = index_gradient[v, 1] / metric[1]
+        g2 = index_gradient[v, 2] / metric[2]
+        norm = max(np.sqrt(g0 * g0 + g1 * g1 + g2 * g2), 1e-12)
+        n0, n1, n2 = g0 / norm, g1 / norm, g2 / norm
+        m0 = neighbour_mean[v, 0] - world[v, 0]
+        m1 = neighbour_mean[v, 1] - world[v, 1]
+        m2 = neighbour_mean[v, 2] - world[v, 2]
+        along = m0 * n0 + m1 * n1 + m2 * n2
+        m0 = (m0 - along * n0) * step
+        m1 = (m1 - along * n1) * step
+        m2 = (m2 - along * n2) * step
+        length = max(np.sqrt(m0 * m0 + m1 * m1 + m2 * m2), 1e-12)
+        scale = min(1.0, limit / length)
+        target[v, 0] = (world[v, 0] + m0 * scale) / metric[0]
+        target[v, 1] = (world[v, 1] + m1 * scale) / metric[1]
+        target[v, 2] = (world[v, 2] + m2 * scale) / metric[2]
+    return target
+
+
+@njit(cache=True, error_model="numpy")
+def _within(start: np.ndarray, proposed: np.ndarray, bound: float) -> np.ndarray:
+    """Return ``proposed`` pulled back to at most ``bound`` from ``start`` (per vertex)."""
+    result = np.empty_like(proposed)
+    for v in range(start.shape[0]):
+        s0 = proposed[v, 0] - start[v, 0]
+        s1 = proposed[v, 1] - start[v, 1]
+        s2 = proposed[v, 2] - start[v, 2]
+        scale = min(1.0, bound / max(np.sqrt(s0 * s0 + s1 * s1 + s2 * s2), 1e-12))
+        result[v, 0] = start[v, 0] + s0 * scale
+        result[v, 1] = start[v, 1] + s1 * scale
+        result[v, 2] = start[v, 2] + s2 * scale
+    return result
 
 
 def _revert_changed_shells(start: np.ndarray, relaxed: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -4,8 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sparse
+from numba import njit
 
-__all__ = ["face_normals", "revert_folds", "taubin_smooth", "umbrella_operator"]
+__all__ = [
+    "face_normals",
+    "revert_folds",
+    "revert_folds_with_normals",
+    "taubin_smooth",
+    "umbrella_operator",
+]
 
 # Taubin (1995) low-pass pair: a shrinking step then a slightly larger
 # inflating one; pass-band frequency 1/λ + 1/μ ≈ 0.1.
@@ -25,10 +32,49 @@ def umbrella_operator(faces: np.ndarray, n_vertices: int) -> sparse.csr_matrix:
     return sparse.diags(1.0 / np.maximum(degree, 1.0)) @ adjacency
 
 
+@njit(cache=True, error_model="numpy")
+def _face_normals_kernel(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Return ``(b - a) × (c - a)`` of every face (the operations of ``np.cross``)."""
+    normals = np.empty((faces.shape[0], 3))
+    for f in range(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        u0 = points[b, 0] - points[a, 0]
+        u1 = points[b, 1] - points[a, 1]
+        u2 = points[b, 2] - points[a, 2]
+        v0 = points[c, 0] - points[a, 0]
+        v1 = points[c, 1] - points[a, 1]
+        v2 = points[c, 2] - points[a, 2]
+        normals[f, 0] = u1 * v2 - u2 * v1
+        normals[f, 1] = u2 * v0 - u0 * v2
+        normals[f, 2] = u0 * v1 - u1 * v0
+    return normals
+
+
+@njit(cache=True, error_model="numpy")
+def _folded_faces(
+    points: np.ndarray, faces: np.ndarray, before: np.ndarray, reference: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(normals, folded)`` of the faces at ``points`` (see :func:`revert_folds`)."""
+    normals = _face_normals_kernel(points, faces)
+    folded = np.empty(faces.shape[0], dtype=np.bool_)
+    for f in range(faces.shape[0]):
+        n0, n1, n2 = normals[f, 0], normals[f, 1], normals[f, 2]
+        b0, b1, b2 = before[f, 0], before[f, 1], before[f, 2]
+        area_before = np.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+        folded[f] = (
+            n0 * b0 + n1 * b1 + n2 * b2 <= 0.0
+            or n0 * reference[f, 0] + n1 * reference[f, 1] + n2 * reference[f, 2] <= 0.0
+            or np.sqrt(n0 * n0 + n1 * n1 + n2 * n2) < 1e-3 * area_before
+        )
+    return normals, folded
+
+
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Return the (unnormalised) normal ``(b - a) × (c - a)`` of every face, shape (m, 3)."""
-    a = vertices[faces[:, 0]]
-    return np.cross(vertices[faces[:, 1]] - a, vertices[faces[:, 2]] - a)
+    return _face_normals_kernel(
+        np.ascontiguousarray(vertices, dtype=np.float64),
+        np.ascontiguousarray(faces, dtype=np.int64),
+    )
 
 
 def revert_folds(
@@ -47,21 +93,42 @@ def revert_folds(
     reverting can fold a neighbour, so this repeats (at worst everything is
     reverted, which is the unfolded ``previous``).
     """
-    before = face_normals(previous, faces)
-    before_area = np.linalg.norm(before, axis=1)
-    positions = proposed.copy()
+    positions, _ = revert_folds_with_normals(
+        previous,
+        proposed,
+        faces,
+        reference_normals,
+        previous_normals=face_normals(previous, faces),
+        attempts=attempts,
+    )
+    return positions
+
+
+def revert_folds_with_normals(
+    previous: np.ndarray,
+    proposed: np.ndarray,
+    faces: np.ndarray,
+    reference_normals: np.ndarray,
+    *,
+    previous_normals: np.ndarray,
+    attempts: int = 8,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return :func:`revert_folds`' positions and their face normals.
+
+    Iterative callers pass the normals returned by the previous call as
+    ``previous_normals`` instead of recomputing them.
+    """
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    reference_normals = np.ascontiguousarray(reference_normals, dtype=np.float64)
+    positions = np.array(proposed, dtype=np.float64, copy=True)
     for _ in range(int(attempts)):
-        after = face_normals(positions, faces)
-        folded = (
-            (np.einsum("ij,ij->i", after, before) <= 0)
-            | (np.einsum("ij,ij->i", after, reference_normals) <= 0)
-            | (np.linalg.norm(after, axis=1) < 1e-3 * before_area)
-        )
+        normals, folded = _folded_faces(positions, faces, previous_normals, reference_normals)
         if not np.any(folded):
-            return positions
-        moved_back = np.unique(faces[folded].reshape(-1))
+            return positions, normals
+        moved_back = np.zeros(len(positions), dtype=bool)
+        moved_back[faces[folded].reshape(-1)] = True
         positions[moved_back] = previous[moved_back]
-    return previous.copy()
+    return np.array(previous, dtype=np.float64, copy=True), previous_normals
 
 
 def taubin_smooth(
@@ -86,10 +153,13 @@ def taubin_smooth(
     umbrella = umbrella_operator(faces, len(vertices))
     positions = np.array(vertices, dtype=np.float64, copy=True)
     reference = face_normals(positions, faces)
+    normals = reference
     for _ in range(pairs):
         proposed = positions + _TAUBIN_LAMBDA * (umbrella @ positions - positions)
         proposed = proposed + _TAUBIN_MU * (umbrella @ proposed - proposed)
         if lower is not None and upper is not None:
             proposed = np.clip(proposed, lower, upper)
-        positions = revert_folds(positions, proposed, faces, reference)
+        positions, normals = revert_folds_with_normals(
+            positions, proposed, faces, reference, previous_normals=normals
+        )
     return positions
