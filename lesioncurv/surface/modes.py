@@ -88,6 +88,27 @@ class _LesionFields:
         return self._fine
 
 
+def _zero_set_surface(field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``level_set_surface(field, level=0.0)``, scanning only the cubes that can hold it.
+
+    The smoothing margin leaves most of the fine grid far outside; marching
+    cubes over the box of the inside nodes plus one node gives the same
+    vertices and faces in the same order (no other cube has a sign change).
+    """
+    inside = field > 0.0
+    start, stop = [], []
+    for axis in range(3):
+        others = tuple(a for a in range(3) if a != axis)
+        present = np.flatnonzero(inside.any(axis=others))
+        if len(present) == 0:
+            return level_set_surface(field, level=0.0)
+        start.append(max(int(present[0]) - 1, 0))
+        stop.append(min(int(present[-1]) + 2, field.shape[axis]))
+    box = tuple(slice(a, b) for a, b in zip(start, stop, strict=True))
+    vertices, faces = level_set_surface(field[box], level=0.0)
+    return vertices + np.array(start, dtype=np.float64), faces
+
+
 def _level_set_mesh(
     region: np.ndarray,
     spacing: np.ndarray,
@@ -122,7 +143,7 @@ def _level_set_mesh(
     field[:, [0, -1], :] = np.minimum(field[:, [0, -1], :], -fine_spacing.min())
     field[:, :, [0, -1]] = np.minimum(field[:, :, [0, -1]], -fine_spacing.min())
     field = clear_level(field, level=0.0, clearance=node_clearance * fine_spacing.min())
-    vertices, faces = level_set_surface(field, level=0.0)
+    vertices, faces = _zero_set_surface(field)
     if relax_iterations > 0:
         relaxed = relax_onto_level_set(
             vertices,

@@ -24,6 +24,7 @@ from lesioncurv.surface.smoothing import (
     revert_folds_with_normals,
     umbrella_operator,
 )
+from lesioncurv.surface.topology import face_volumes
 
 __all__ = ["FieldSampler", "relax_onto_level_set"]
 
@@ -259,9 +260,7 @@ def _revert_changed_shells(start: np.ndarray, relaxed: np.ndarray, faces: np.nda
     face_sheet = sheet[faces[:, 0]]
 
     def volumes(points: np.ndarray) -> np.ndarray:
-        a, b, c = (points[faces[:, k]] - points.mean(axis=0) for k in range(3))
-        per_face = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
-        return np.bincount(face_sheet, weights=per_face, minlength=count)
+        return np.bincount(face_sheet, weights=face_volumes(points, faces), minlength=count)
 
     before, after = volumes(start), volumes(relaxed)
     changed = (np.sign(after) != np.sign(before)) | (np.abs(after - before) > 0.1 * np.abs(before))

@@ -14,6 +14,7 @@ __all__ = [
     "check_closed_manifold",
     "edge_face_counts",
     "face_areas",
+    "face_volumes",
     "fans_per_vertex",
     "manifold_report",
     "signed_volume",
@@ -21,13 +22,32 @@ __all__ = [
 ]
 
 
+@njit(cache=True, error_model="numpy")
+def _triple_products(points: np.ndarray, faces: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Return ``a · (b × c)`` of every face, corners taken relative to ``centre``."""
+    products = np.empty(faces.shape[0])
+    x, y, z = centre[0], centre[1], centre[2]
+    for f in range(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        a0, a1, a2 = points[a, 0] - x, points[a, 1] - y, points[a, 2] - z
+        b0, b1, b2 = points[b, 0] - x, points[b, 1] - y, points[b, 2] - z
+        c0, c1, c2 = points[c, 0] - x, points[c, 1] - y, points[c, 2] - z
+        products[f] = a0 * (b1 * c2 - b2 * c1) + a1 * (b2 * c0 - b0 * c2) + a2 * (b0 * c1 - b1 * c0)
+    return products
+
+
+def face_volumes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Return each face's signed volume (tetrahedron with the vertex centroid), shape (m,)."""
+    points = np.ascontiguousarray(vertices, dtype=np.float64)
+    # Centre on the centroid so large world offsets do not cost digits.
+    centre = points.mean(axis=0) if len(points) else np.zeros(3)
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    return _triple_products(points, faces, centre) / 6.0
+
+
 def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Return the signed volume enclosed by a triangle mesh (positive when faces point outward)."""
-    a, b, c = (vertices[faces[:, n]] for n in range(3))
-    # Centre on the centroid so large world offsets do not cost digits.
-    centre = vertices.mean(axis=0) if len(vertices) else np.zeros(3)
-    a, b, c = a - centre, b - centre, c - centre
-    return float(np.einsum("ij,ij->", a, np.cross(b, c)) / 6.0)
+    return float(face_volumes(vertices, faces).sum())
 
 
 def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
