@@ -8,12 +8,13 @@ Prints, never asserts. Run from the repository root::
 
 Every timing is the median of ``--runs`` runs (default 5) in this one process;
 ratios to VTK's ``vtkCurvatures`` (mean + Gaussian) are what count on a shared
-machine. The headline line alternates ``curvatures(...)`` on one thread
-(``numba.set_num_threads(1)``), on all numba threads, and VTK, and prints the
-minimum and median of each (meshes below
-``lesioncurv.curvature.geometry.PARALLEL_MIN_FACES`` faces run the serial
-kernels either way). Peak extra memory is measured in a fresh child process per size as
-the rise of the peak resident set size (``VmHWM``, reset through
+machine. The headline alternates ``curvatures(...)`` as installed (serial
+kernels unless ``lesioncurv.curvature.geometry.PARALLEL_MIN_FACES`` is set) with
+VTK, then the parallel kernels (``PARALLEL_MIN_FACES`` set to
+``--parallel-min-faces``, all numba threads) with VTK, and prints the minimum
+and median of each; the parallel runs come last because libgomp's spinning
+threads slow whatever runs right after them. Peak extra memory is measured in
+a fresh child process per size as the rise of the peak resident set size (``VmHWM``, reset through
 ``/proc/self/clear_refs``) during one ``curvatures(...)`` call; numba's
 allocations are invisible to ``tracemalloc``, so RSS is used.
 """
@@ -35,8 +36,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from lesioncurv.curvature import METHODS, curvatures, mesh_geometry  # noqa: E402
-from lesioncurv.curvature.geometry import PARALLEL_MIN_FACES  # noqa: E402
+from lesioncurv.curvature import METHODS, curvatures, geometry, mesh_geometry  # noqa: E402
 from phantoms.meshes import torus  # noqa: E402
 
 
@@ -69,16 +69,16 @@ def interleaved(fns: dict[str, Callable[[], object]], runs: int) -> dict[str, li
     return samples
 
 
-def with_threads(threads: int, fn: Callable[[], object]) -> Callable[[], object]:
-    """Return ``fn`` run with ``numba.set_num_threads(threads)`` (restored afterwards)."""
+def with_parallel(min_faces: int, fn: Callable[[], object]) -> Callable[[], object]:
+    """Return ``fn`` run with ``geometry.PARALLEL_MIN_FACES = min_faces`` (restored afterwards)."""
 
     def run() -> object:
-        before = numba.get_num_threads()
-        numba.set_num_threads(threads)
+        before = geometry.PARALLEL_MIN_FACES
+        geometry.PARALLEL_MIN_FACES = min_faces
         try:
             return fn()
         finally:
-            numba.set_num_threads(before)
+            geometry.PARALLEL_MIN_FACES = before
 
     return run
 
@@ -144,30 +144,33 @@ def peak_memory_child(n_faces: int) -> None:
     print(f"{peak - base} {kept} {int(reset)} {len(f)}")
 
 
-def cold_start(n_faces: int, repeats: int, cache_dir: str | None = None) -> None:
+def cold_start(
+    n_faces: int, repeats: int, cache_dir: str | None = None, parallel_min_faces: int | None = None
+) -> None:
     """Time import and the first two ``curvatures()`` calls in fresh processes.
 
     ``cache_dir``: a ``NUMBA_CACHE_DIR`` for the children; a fresh empty one
     makes the first child compile every kernel it uses (the first run after
-    installation), the following children load what it cached."""
+    installation), the following children load what it cached.
+    ``parallel_min_faces``: set ``PARALLEL_MIN_FACES`` in the children."""
     code = (
         "import time; t0 = time.perf_counter();"
         "import numpy as np; import lesioncurv.curvature as c; t1 = time.perf_counter();"
+        "c.geometry.PARALLEL_MIN_FACES = {threshold};"
         "from phantoms.meshes import torus; v, f = torus({a}, {b});"
         "t2 = time.perf_counter(); c.curvatures(v, f); t3 = time.perf_counter();"
         "c.curvatures(v, f); t4 = time.perf_counter();"
         "print(f'{{t1 - t0:.3f}} {{t3 - t2:.3f}} {{t4 - t3:.3f}}')"
     )
     b = max(3, round(np.sqrt(n_faces / 4.0)))
-    code = code.format(a=2 * b, b=b)
+    code = code.format(a=2 * b, b=b, threshold=parallel_min_faces)
     env = dict(os.environ)
     where = "the package's __pycache__"
     if cache_dir is not None:
         env["NUMBA_CACHE_DIR"] = cache_dir
         where = f"NUMBA_CACHE_DIR={cache_dir}, empty before the first child"
-    path = (
-        "parallel" if 4 * b * b >= PARALLEL_MIN_FACES and numba.get_num_threads() > 1 else "serial"
-    )
+    parallel = parallel_min_faces is not None and 4 * b * b >= parallel_min_faces
+    path = "parallel" if parallel and numba.get_num_threads() > 1 else "serial"
     print(
         f"\ncold start, {4 * b * b} faces ({path} kernels), fresh process each, cache in {where}:"
     )
@@ -190,6 +193,12 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--trimesh-max", type=int, default=100_000, help="skip trimesh above this")
     parser.add_argument("--cold-start", action="store_true", help="only the cold-start measurement")
+    parser.add_argument(
+        "--parallel-min-faces",
+        type=int,
+        default=200_000,
+        help="PARALLEL_MIN_FACES for the parallel-kernel runs (default 200000)",
+    )
     parser.add_argument("--no-memory", action="store_true")
     parser.add_argument("--memory-child", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -201,11 +210,11 @@ def main() -> None:
 
         cold_start(10_000, 3)
         cold_start(100, 3)
-        cold_start(300_000, 3)
+        cold_start(300_000, 3, parallel_min_faces=args.parallel_min_faces)
         with tempfile.TemporaryDirectory() as empty:
             cold_start(10_000, 2, empty)
         with tempfile.TemporaryDirectory() as empty:
-            cold_start(300_000, 2, empty)
+            cold_start(300_000, 2, empty, parallel_min_faces=args.parallel_min_faces)
         return
 
     try:
@@ -220,13 +229,13 @@ def main() -> None:
     print(f"OPENBLAS_CORETYPE={coretype} OPENBLAS_L2_SIZE={l2} blas={blas}")
     v0, f0 = torus_with_faces(200)
     curvatures(v0, f0)  # compile / load the numba cache before timing
-    v0, f0 = torus_with_faces(PARALLEL_MIN_FACES)
-    curvatures(v0, f0)  # the same for the parallel kernels
+    with_parallel(0, lambda: curvatures(v0, f0))()  # the same for the parallel kernels
     print(
         f"numba {numba.__version__}, threading layer {numba.threading_layer()},"
-        f" {numba.get_num_threads()} threads, parallel kernels from {PARALLEL_MIN_FACES} faces"
-        f" (NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS')}); load average"
-        f" {' '.join(f'{x:.1f}' for x in os.getloadavg())}"
+        f" {numba.get_num_threads()} threads (NUMBA_NUM_THREADS="
+        f"{os.environ.get('NUMBA_NUM_THREADS')}); PARALLEL_MIN_FACES as installed"
+        f" {geometry.PARALLEL_MIN_FACES}, for the parallel runs {args.parallel_min_faces};"
+        f" load average {' '.join(f'{x:.1f}' for x in os.getloadavg())}"
     )
 
     for n_faces in args.sizes:
@@ -253,15 +262,23 @@ def bench_size(n_faces: int, args: argparse.Namespace) -> None:
     reference = None
     headline = None
     threads = numba.get_num_threads()
+    parallel_name = f"parallel, {threads} thr"
     try:
         poly = vtk_polydata(v, f)
         reference = median_time(lambda: vtk_mean_gaussian(poly), args.runs)
         rows["VTK vtkCurvatures mean + Gaussian"] = reference
         headline = interleaved(
             {
-                "curvatures, 1 thread": with_threads(1, lambda: curvatures(v, f)),
-                f"curvatures, {threads} threads": with_threads(threads, lambda: curvatures(v, f)),
+                "curvatures (installed)": lambda: curvatures(v, f),
                 "VTK mean + Gaussian": lambda: vtk_mean_gaussian(poly),
+            },
+            args.runs,
+        )
+        # last: libgomp's worker threads keep spinning after a parallel region
+        parallel_runs = interleaved(
+            {
+                parallel_name: with_parallel(args.parallel_min_faces, lambda: curvatures(v, f)),
+                "VTK (with parallel)": lambda: vtk_mean_gaussian(poly),
             },
             args.runs,
         )
@@ -297,16 +314,17 @@ def bench_size(n_faces: int, args: argparse.Namespace) -> None:
         vs_vtk = f"{wall / reference[0]:8.2f}" if reference else "       -"
         print(f"  {name:{width}}   {wall:8.4f}  {cpu:8.4f}  {vs_vtk}  {wall / ours[0]:8.2f}")
     if headline:
-        vtk_walls, vtk_cpus = headline["VTK mean + Gaussian"]
         med = statistics.median
-        print(f"  --> interleaved, {args.runs} runs each (min / median):")
-        for label, (walls, cpus) in headline.items():
-            print(
-                f"      {label:22s} wall {min(walls):.4f} / {med(walls):.4f} s"
-                f"  cpu {min(cpus):.4f} / {med(cpus):.4f} s  ratio to VTK:"
-                f" wall {min(walls) / min(vtk_walls):.2f} / {med(walls) / med(vtk_walls):.2f},"
-                f" cpu {min(cpus) / min(vtk_cpus):.2f} / {med(cpus) / med(vtk_cpus):.2f}"
-            )
+        print(f"  --> interleaved, {args.runs} runs each (min / median), ratio to VTK of its set:")
+        for runs in (headline, parallel_runs):
+            vtk_walls, vtk_cpus = list(runs.values())[-1]
+            for label, (walls, cpus) in runs.items():
+                print(
+                    f"      {label:22s} wall {min(walls):.4f} / {med(walls):.4f} s"
+                    f"  cpu {min(cpus):.4f} / {med(cpus):.4f} s  ratio:"
+                    f" wall {min(walls) / min(vtk_walls):.2f} / {med(walls) / med(vtk_walls):.2f},"
+                    f" cpu {min(cpus) / min(vtk_cpus):.2f} / {med(cpus) / med(vtk_cpus):.2f}"
+                )
     if not args.no_memory:
         out = subprocess.run(
             [sys.executable, __file__, "--memory-child", str(n_faces)],

@@ -45,10 +45,14 @@ DEGENERATE_TOLERANCE = 1e-12
 
 # faces per block of the projected-angle passes (atan2 arguments ≈ 3.5 MiB, kept in cache)
 _BLOCK = 65536
-#: Meshes with fewer faces always run the serial kernels: below this size the
-#: thread hand-off and the per-chunk accumulators cost more than a second core
-#: saves (measured in docs/methods.md, "Implementation and speed").
-PARALLEL_MIN_FACES = 200_000
+#: Meshes with at least this many faces run the parallel kernels when numba has
+#: more than one thread; ``None`` (the default) keeps every mesh on the serial
+#: kernels. Measured on the shared 2-core development machine (load 5–7), the
+#: parallel path was slower at every size, and libgomp's spinning threads slowed
+#: the serial calls after it (docs/methods.md, "Implementation and speed"). On
+#: idle cores set it, e.g. ``geometry.PARALLEL_MIN_FACES = 200_000``; below
+#: ~100k faces the thread hand-off outweighs the work.
+PARALLEL_MIN_FACES: int | None = None
 
 # at most this many per-chunk vertex accumulators (extra memory grows with the count)
 _MAX_CHUNKS = 8
@@ -58,10 +62,10 @@ def parallel_chunks(n_faces: int) -> int:
     """Return the number of face chunks the kernels run in parallel; 1 means the serial kernels.
 
     ``min(numba.get_num_threads(), 8)`` for meshes of at least
-    :data:`PARALLEL_MIN_FACES` faces, else 1. A caller pins the engine to one
-    thread with ``numba.set_num_threads(1)`` or ``NUMBA_NUM_THREADS=1``.
+    :data:`PARALLEL_MIN_FACES` faces (if set), else 1. A caller pins the engine
+    to one thread with ``numba.set_num_threads(1)`` or ``NUMBA_NUM_THREADS=1``.
     """
-    if n_faces < PARALLEL_MIN_FACES:
+    if PARALLEL_MIN_FACES is None or n_faces < PARALLEL_MIN_FACES:
         return 1
     return max(1, min(numba.get_num_threads(), _MAX_CHUNKS))
 
