@@ -12,14 +12,20 @@ PyRadiomics' shape-only extraction from files takes 1.5 s (lung1) and 2.4 s (the
 25,000-voxel case) on this machine (measured by the issue's author; PyRadiomics
 cannot be installed on Python 3.11 here). The target is ≤ 0.1× of those.
 
-Run: ``python benchmarks/bench_extract.py [--repeats 7]``. Prints the median
-wall time of ``extract(path)`` with the default configuration (every method,
-the default surface) and of its stages, and the ratio to PyRadiomics' time.
+Run: ``python benchmarks/bench_extract.py [--repeats 7] [--config CONFIG]``. Prints
+the median wall time of ``extract(path)`` (every method) and of its stages, and
+the ratio to PyRadiomics' time. ``--config`` is a YAML/JSON file, or ``default``
+(the default configuration: the ``raw`` surface only), or a comma-separated list
+of surface modes, e.g. ``raw,sdf_gauss_spicules`` (multi-scale rows; the
+``surface`` and ``curvature`` columns then sum over the surfaces). The CPU time
+of ``extract`` (this process, all threads) is printed beside the wall time, a
+view that depends less on the machine's load.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import tempfile
 import time
@@ -29,6 +35,7 @@ import numpy as np
 import SimpleITK as sitk
 
 from lesioncurv import extract, read_mask, surface_from_mask
+from lesioncurv.config import load_config
 from lesioncurv.curvature import curvatures
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,19 +63,42 @@ def synthetic_mask(path: Path, *, target_voxels: int = 25_000) -> int:
 
 
 def median_seconds(function, repeats: int) -> float:
+    return median_wall_and_cpu(function, repeats)[0]
+
+
+def median_wall_and_cpu(function, repeats: int) -> tuple[float, float]:
+    """Return the median wall and CPU (process) seconds of ``function()`` after a warm-up."""
     function()  # warm-up: imports, JIT caches, file cache
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        started = time.perf_counter()
+        started, started_cpu = time.perf_counter(), time.process_time()
         function()
-        times.append(time.perf_counter() - started)
-    return statistics.median(times)
+        wall.append(time.perf_counter() - started)
+        cpu.append(time.process_time() - started_cpu)
+    return statistics.median(wall), statistics.median(cpu)
+
+
+def resolve_config(value: str) -> dict:
+    """Return the extraction configuration named by ``--config`` (see the module docstring)."""
+    if value == "default":
+        return load_config(None)
+    if Path(value).exists():
+        return load_config(value)
+    modes = [mode.strip() for mode in value.split(",") if mode.strip()]
+    return load_config({"surfaces": [{"name": mode, "mode": mode} for mode in modes]})
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument(
+        "--config",
+        default="default",
+        help="YAML/JSON file, 'default', or comma-separated surface modes (raw,sdf_gauss_spicules)",
+    )
     args = parser.parse_args()
+    config = resolve_config(args.config)
+    surfaces = [(scale["mode"], scale["options"]) for scale in config["surfaces"]]
     with tempfile.TemporaryDirectory() as folder:
         synthetic = Path(folder) / "synthetic_512x512x61.nrrd"
         voxels = synthetic_mask(synthetic)
@@ -77,23 +107,35 @@ def main() -> None:
             "synthetic": synthetic,
         }
         print(f"synthetic lesion: {voxels} voxels")
+        print(f"surfaces: {', '.join(mode for mode, _ in surfaces)}; load {os.getloadavg()}")
         print(
             f"{'case':10s} {'read':>8s} {'surface':>8s} {'curvature':>9s} {'extract':>8s} "
-            f"{'PyRadiomics':>11s} {'ratio':>6s}"
+            f"{'(CPU)':>8s} {'PyRadiomics':>11s} {'ratio':>6s}"
         )
         for name, path in cases.items():
             mask = read_mask(path)
-            surface = surface_from_mask(mask)[0]
+            meshes = [surface_from_mask(mask, mode=m, options=o)[0] for m, o in surfaces]
             read_s = median_seconds(lambda p=path: read_mask(p), args.repeats)
-            surface_s = median_seconds(lambda m=mask: surface_from_mask(m), args.repeats)
-            curvature_s = median_seconds(
-                lambda s=surface: curvatures(s.vertices, s.faces), args.repeats
+            surface_s = sum(
+                median_seconds(
+                    lambda m=mask, mode=mode, o=o: surface_from_mask(m, mode=mode, options=o),
+                    args.repeats,
+                )
+                for mode, o in surfaces
             )
-            extract_s = median_seconds(lambda p=path: extract(p), args.repeats)
+            curvature_s = sum(
+                median_seconds(lambda s=s: curvatures(s.vertices, s.faces), args.repeats)
+                for s in meshes
+            )
+            extract_s, extract_cpu = median_wall_and_cpu(
+                lambda p=path: extract(p, config=config), args.repeats
+            )
             ratio = extract_s / PYRADIOMICS_SECONDS[name]
+            faces = " + ".join(str(len(s.faces)) for s in meshes)
             print(
                 f"{name:10s} {read_s:8.3f} {surface_s:8.3f} {curvature_s:9.3f} {extract_s:8.3f} "
-                f"{PYRADIOMICS_SECONDS[name]:11.1f} {ratio:6.3f}   ({len(surface.faces)} faces)"
+                f"{extract_cpu:8.3f} {PYRADIOMICS_SECONDS[name]:11.1f} {ratio:6.3f}   "
+                f"({faces} faces)"
             )
 
 

@@ -11,11 +11,11 @@ act on one axis at a time, so they are applied as per-axis operators: an axis
 that is not refined is filtered in place (``gaussian_filter1d``, exactly what
 ``gaussian_filter`` does per axis), and a refined axis gets one dense
 ``(fine, coarse)`` matrix, *Gaussian of the fine grid ∘ interpolation*, applied
-with one matrix product. Operators on different axes commute, so the cheap
-in-place filtering runs on the coarse grid before the refined axis expands it;
-the result is the same field as interpolating first and smoothing the fine
-grid, up to floating-point rounding (the sums are associated differently),
-at a fraction of the cost.
+by a compiled loop. Operators on different axes commute, so the in-place
+filtering runs on the coarse grid before the refined axis expands it; the
+result is the same field as interpolating first and smoothing the fine grid,
+up to floating-point rounding (the sums are associated differently), at a
+fraction of the cost.
 """
 
 from __future__ import annotations
@@ -204,17 +204,42 @@ def _gaussian_matrix(n: int, sigma: float, derivative: int) -> np.ndarray:
     return matrix
 
 
-def _apply_along(matrix: np.ndarray, array: np.ndarray, axis: int) -> np.ndarray:
-    """Return ``matrix`` applied to every line of the 3-D ``array`` along ``axis`` (C order)."""
-    if axis == 0:
-        result = (matrix @ array.reshape(array.shape[0], -1)).reshape(
-            (matrix.shape[0], *array.shape[1:])
-        )
-    elif axis == 1:
-        result = np.matmul(matrix, array)
-    else:
-        result = array @ matrix.T
-    return np.ascontiguousarray(result)
+@lru_cache(maxsize=64)
+def _smoothing_matrix(n: int, factor: int, order: int, sigma: float, derivative: int) -> np.ndarray:
+    """Return the dense ``(fine, coarse)`` matrix of *fine-axis Gaussian ∘ interpolation*."""
+    interpolate = _interpolation_matrix(n, factor, order)
+    matrix = _gaussian_matrix(interpolate.shape[0], sigma, derivative) @ interpolate
+    matrix.setflags(write=False)
+    return matrix
+
+
+@njit(cache=True, error_model="numpy")
+def _lines_times(lines: np.ndarray, transposed: np.ndarray, out: np.ndarray) -> None:
+    """Add ``lines @ transposed`` to ``out`` (2-D, C order), vectorised along the output lines."""
+    for line in range(lines.shape[0]):
+        for j in range(lines.shape[1]):
+            value = lines[line, j]
+            for i in range(transposed.shape[1]):
+                out[line, i] += value * transposed[j, i]
+
+
+def _along(matrices: Sequence[np.ndarray], arrays: Sequence[np.ndarray], axis: int) -> np.ndarray:
+    """Return ``Σ_k matrices[k]`` applied along ``axis`` to every line of ``arrays[k]`` (3-D).
+
+    A compiled loop rather than BLAS: the products are small, and a
+    multi-threaded BLAS on a busy machine spends more time waking its threads
+    than multiplying (measured: 5× slower surfaces with two OpenBLAS threads
+    at load 5 on 2 cores).
+    """
+    moved = [
+        np.ascontiguousarray(np.moveaxis(np.asarray(a, dtype=np.float64), axis, -1)) for a in arrays
+    ]
+    shape = moved[0].shape
+    out = np.zeros((shape[0] * shape[1], matrices[0].shape[0]))
+    for matrix, array in zip(matrices, moved, strict=True):
+        _lines_times(array.reshape(-1, shape[2]), np.ascontiguousarray(matrix.T), out)
+    result = out.reshape(shape[0], shape[1], matrices[0].shape[0])
+    return np.ascontiguousarray(np.moveaxis(result, -1, axis))
 
 
 def upsample(field: np.ndarray, factors: np.ndarray, *, order: int) -> np.ndarray:
@@ -229,7 +254,7 @@ def upsample(field: np.ndarray, factors: np.ndarray, *, order: int) -> np.ndarra
         if factor == 1 or result.shape[axis] < 2:
             continue
         matrix = _interpolation_matrix(result.shape[axis], factor, int(order))
-        result = _apply_along(matrix, result, axis)
+        result = _along([matrix], [result], axis)
     return np.ascontiguousarray(result)
 
 
@@ -254,16 +279,15 @@ def smoothed_fine_field(
     coarse_shape = result.shape
     refined = [axis for axis in range(3) if int(factors[axis]) > 1 and coarse_shape[axis] >= 2]
     sequence = [axis for axis in range(3) if axis not in refined] + refined
-    with_laplacian = laplacian_weight != 0.0
-    smooth = result
-    laplacian: np.ndarray | None = None  # Σ over processed axes of ∂²_a (G*f)
 
-    def smoothing_operator(axis: int, derivative: int, source: np.ndarray) -> np.ndarray:
+    def matrix(axis: int, derivative: int) -> np.ndarray:
+        return _smoothing_matrix(
+            coarse_shape[axis], int(factors[axis]), int(order), float(widths[axis]), derivative
+        )
+
+    def smoothing(axis: int, derivative: int, source: np.ndarray) -> np.ndarray:
         if axis in refined:
-            n = coarse_shape[axis]
-            interpolate = _interpolation_matrix(n, int(factors[axis]), int(order))
-            gauss = _gaussian_matrix(interpolate.shape[0], float(widths[axis]), derivative)
-            return _apply_along(gauss @ interpolate, source, axis)
+            return _along([matrix(axis, derivative)], [source], axis)
         return ndimage.gaussian_filter1d(
             source,
             float(widths[axis]),
@@ -273,18 +297,22 @@ def smoothed_fine_field(
             truncate=_GAUSSIAN_TRUNCATE,
         )
 
-    for position, axis in enumerate(sequence):
-        scale = 1.0 / float(fine_spacing[axis]) ** 2
-        last = position == len(sequence) - 1
-        if not with_laplacian:
-            smooth = smoothing_operator(axis, 0, smooth)
-            continue
-        second = smoothing_operator(axis, 2, smooth) * scale
-        if last:
-            # G_a(smooth − w·laplacian) − w·∂²_a smooth: one pass less than
-            # carrying both arrays through the last axis.
-            combined = smooth if laplacian is None else smooth - laplacian_weight * laplacian
-            return smoothing_operator(axis, 0, combined) - laplacian_weight * second
-        laplacian = second if laplacian is None else smoothing_operator(axis, 0, laplacian) + second
-        smooth = smoothing_operator(axis, 0, smooth)
-    return np.ascontiguousarray(smooth)
+    smooth = result
+    if laplacian_weight == 0.0:
+        for axis in sequence:
+            smooth = smoothing(axis, 0, smooth)
+        return np.ascontiguousarray(smooth)
+    laplacian: np.ndarray | None = None  # Σ over the processed axes of ∂²_a (G*f)
+    for axis in sequence[:-1]:
+        second = smoothing(axis, 2, smooth) / float(fine_spacing[axis]) ** 2
+        laplacian = second if laplacian is None else smoothing(axis, 0, laplacian) + second
+        smooth = smoothing(axis, 0, smooth)
+    # Last axis: G_a(smooth − w·laplacian) − w·∂²_a(smooth), one pass fewer than
+    # carrying both arrays through it; on a refined axis one compiled pass.
+    axis = sequence[-1]
+    assert laplacian is not None
+    combined = smooth - laplacian_weight * laplacian
+    weight = laplacian_weight / float(fine_spacing[axis]) ** 2
+    if axis in refined:
+        return _along([matrix(axis, 0), -weight * matrix(axis, 2)], [combined, smooth], axis)
+    return smoothing(axis, 0, combined) - weight * smoothing(axis, 2, smooth)

@@ -11,6 +11,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 from lesioncurv.surface.conditioning import clear_level
@@ -281,12 +282,27 @@ def _thin_protrusions(
     if count == 0:
         return thin
     reach = distance_to_background(~opened, spacing)
-    longest = np.asarray(ndimage.maximum(reach, labels=numbered, index=np.arange(1, count + 1)))
-    kept = np.isin(numbered, 1 + np.flatnonzero(longest >= min_length))
+    longest = _largest_per_label(numbered, reach, count)
+    # Lookup table instead of np.isin: label -> kept.
+    kept_label = np.concatenate([[False], longest >= min_length])
+    kept = kept_label[numbered]
     if not kept.any():
         return kept
     near = distance_to_background(~kept, spacing) <= radius
     return kept | (near & region)
+
+
+@njit(cache=True)
+def _largest_per_label(labels: np.ndarray, values: np.ndarray, count: int) -> np.ndarray:
+    """Return ``ndimage.maximum(values, labels, index=1..count)`` in one pass (labels 0 ignored)."""
+    largest = np.full(count, -np.inf)
+    flat_labels = labels.ravel()
+    flat_values = values.ravel()
+    for index in range(flat_labels.shape[0]):
+        label = flat_labels[index]
+        if label > 0 and flat_values[index] > largest[label - 1]:
+            largest[label - 1] = flat_values[index]
+    return largest
 
 
 def _keep_detail(

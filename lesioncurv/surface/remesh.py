@@ -69,23 +69,30 @@ def _sample_trilinear(
         g0 = 0.0
         g1 = 0.0
         g2 = 0.0
+        interior = 1 <= bx and bx + 2 < nx and 1 <= by and by + 2 < ny and 1 <= bz and bz + 2 < nz
         for di in range(2):
             i = bx + di
             wx = fx if di else 1.0 - fx
-            xlo, xhi, xdiv = _difference_nodes(i, nx)
             for dj in range(2):
                 j = by + dj
                 wxy = wx * (fy if dj else 1.0 - fy)
-                ylo, yhi, ydiv = _difference_nodes(j, ny)
                 for dk in range(2):
                     k = bz + dk
                     weight = wxy * (fz if dk else 1.0 - fz)
-                    zlo, zhi, zdiv = _difference_nodes(k, nz)
                     if want_values:
                         value += weight * field[i, j, k]
-                    g0 += weight * ((field[xhi, j, k] - field[xlo, j, k]) / xdiv)
-                    g1 += weight * ((field[i, yhi, k] - field[i, ylo, k]) / ydiv)
-                    g2 += weight * ((field[i, j, zhi] - field[i, j, zlo]) / zdiv)
+                    if interior:
+                        # Central differences; x / 2.0 is exact, like np.gradient's.
+                        g0 += weight * ((field[i + 1, j, k] - field[i - 1, j, k]) / 2.0)
+                        g1 += weight * ((field[i, j + 1, k] - field[i, j - 1, k]) / 2.0)
+                        g2 += weight * ((field[i, j, k + 1] - field[i, j, k - 1]) / 2.0)
+                    else:
+                        xlo, xhi, xdiv = _difference_nodes(i, nx)
+                        ylo, yhi, ydiv = _difference_nodes(j, ny)
+                        zlo, zhi, zdiv = _difference_nodes(k, nz)
+                        g0 += weight * ((field[xhi, j, k] - field[xlo, j, k]) / xdiv)
+                        g1 += weight * ((field[i, yhi, k] - field[i, ylo, k]) / ydiv)
+                        g2 += weight * ((field[i, j, zhi] - field[i, j, zlo]) / zdiv)
         if want_values:
             values[p] = value
         gradients[p, 0] = g0
