@@ -40,6 +40,7 @@ import sys
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from fnmatch import fnmatch
 from pathlib import Path
 from typing import Any
 
@@ -222,6 +223,25 @@ def feature_sets(
         ]
     sets["all"] = shape + [c for s in present for c in descriptor_columns(columns, s)]
     return {name: cols for name, cols in sets.items() if cols}
+
+
+def reproducible_sets(
+    sets: Mapping[str, Sequence[str]], icc_csv: str | Path, *, threshold: float = 0.9
+) -> dict[str, list[str]]:
+    """Return ``<set>:icc90`` sets: the columns of each ``*:curvature`` set and ``all`` whose
+    ICC(3,1) in ``icc_csv`` (``column,icc``, from benchmarks/reproducibility_icc.py, measured on
+    separate analytic phantoms, so no cohort data is used) is at least ``threshold``."""
+    import csv
+
+    with open(icc_csv, newline="") as handle:
+        icc = {row["column"]: float(row["icc"]) for row in csv.DictReader(handle)}
+    found = {}
+    for name, cols in sets.items():
+        if name == "all" or name.endswith(":curvature"):
+            kept = [c for c in cols if icc.get(c, float("nan")) >= threshold]
+            if kept:
+                found[f"{name}:icc90"] = kept
+    return found
 
 
 # --------------------------------------------------------------------------- models and CV
@@ -464,13 +484,16 @@ def plot_roc(
 def _core_set(name: str) -> bool:
     """Return True for the sets the secondary tasks report (not every single method)."""
     return name in ("shape", "all") or name.endswith(
-        (":curvature", ":triangular", ":triangular_H_pct")
+        (":curvature", ":triangular", ":triangular_H_pct", ":icc90")
     )
 
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--cases", help="an existing cases.csv with a 'class' column")
+    parser.add_argument(
+        "--features", help="an existing features CSV (with a 'class' column): skip the extraction"
+    )
     parser.add_argument("--cohort", default="out/cohort", help="cohort folder to write/reuse")
     parser.add_argument("--n-per-class", type=int, default=40)
     parser.add_argument("--classes", nargs="+", default=["smooth", "lobulated", "spiculated"])
@@ -485,15 +508,20 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--models", nargs="+", default=list(MODELS))
     parser.add_argument("--out", default="out/classify", help="results folder")
     parser.add_argument("--figure", default="docs/figures/classification_roc.png")
+    parser.add_argument(
+        "--sets", nargs="+", default=None, help="only the feature sets matching these patterns"
+    )
+    parser.add_argument(
+        "--tasks", nargs="+", type=int, default=None, help="task numbers (0: smooth vs spiculated)"
+    )
+    parser.add_argument("--icc", help="icc.csv: add the sets of descriptors with ICC >= 0.9")
     parser.add_argument("--extract-only", action="store_true", help="stop after the extraction")
     parser.add_argument("--figure-sets", nargs="*", default=None, help="sets in the ROC figure")
     return parser.parse_args(argv)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = _parse(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+def _extract(args: argparse.Namespace, out: Path) -> Path | None:
+    """Write (or reuse) the cohort, run the batch extraction; return the features CSV."""
     if args.cases:
         cases_csv = Path(args.cases)
     else:
@@ -518,13 +546,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     started = time.perf_counter()
     summary = run_batch(cases_csv, features_csv, config=config, jobs=args.jobs, progress=False)
     print(f"extraction: {summary} ({time.perf_counter() - started:.0f} s)", file=sys.stderr)
-    if args.extract_only:
-        return 0 if summary.all_ok else 1
+    return features_csv if summary.all_ok else None
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parse(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if args.features:
+        features_csv = Path(args.features)
+        source = f"features `{features_csv}`"
+    else:
+        features_csv = _extract(args, out)
+        if features_csv is None:
+            return 1
+        if args.extract_only:
+            return 0
+        source = f"cohort `{args.cases or Path(args.cohort) / 'cases.csv'}`"
     frame = load_features(features_csv)
     sets = feature_sets(list(frame.columns), args.modes)
+    if args.icc:
+        sets.update(reproducible_sets(sets, args.icc))
+    if args.sets:
+        sets = {k: v for k, v in sets.items() if any(fnmatch(k, p) for p in args.sets)}
     tables = []
     results: dict[tuple[str, str, str], CVResult] = {}
     for number, task in enumerate(TASKS):
+        if args.tasks is not None and number not in args.tasks:
+            continue
         # The headline task gets every set; the others the per-surface summaries.
         task_sets = sets if number == 0 else {k: v for k, v in sets.items() if _core_set(k)}
         task_table, task_results = run_study(
@@ -543,8 +592,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     table = pd.concat(tables, ignore_index=True)
     table.to_csv(out / "results.csv", index=False, float_format="%.4f")
     text = [
-        f"Cohort `{cases_csv}` (seed {args.seed}); surfaces {', '.join(args.modes)}; "
-        f"normals {args.normals}, weighting {args.weighting}; "
+        f"{source[0].upper()}{source[1:]} (seed {args.seed}); "
+        f"surfaces {', '.join(s for s in args.modes if descriptor_columns(frame.columns, s))}; "
+        f"normals {frame['normals'].iloc[0]}, weighting {frame['weighting'].iloc[0]}; "
         f"{args.repeats}×{args.folds}-fold stratified CV, ROC AUC mean ± sd over folds.",
     ]
     for task in dict.fromkeys(table["task"]):

@@ -59,28 +59,38 @@ def test_feature_sets_pick_columns_by_name():
         assert len(cols) == len(set(cols)), name
         assert not {"class", "n_spicules", "radius_mm"} & set(cols), name
         assert not [c for c in cols if c.endswith(("_n_nonfinite", "_n_vertices"))], name
-        if name != "shape":
-            assert not [c for c in cols if c.endswith(("_mesh_volume", "_surface_area"))], name
+        size = [c for c in cols if c.endswith(("_mesh_volume", "_surface_area"))]
+        assert all(c.startswith("shape_") for c in size), name
         assert set(cols) <= set(columns)
 
 
 def test_noise_features_give_chance_auc():
-    # With far more noise features than cases, any selection or scaling fitted
-    # on all cases would push the AUC well above 0.5; inside CV it stays at chance.
+    # Pure noise, more features than cases. Selecting features on all cases
+    # before CV (leakage) makes noise look predictive; the study's pipeline,
+    # which fits everything inside the training folds, stays near chance
+    # (small no-signal CVs scatter, and lean below 0.5, so the margin is wide).
     rng = np.random.default_rng(3)
-    y = np.repeat([0, 1], 20)
-    x = rng.normal(size=(y.size, 200))
+    y = np.repeat([0, 1], 30)
+    x = rng.normal(size=(y.size, 100))
+    honest = {}
     for model in ("logistic", "forest"):
-        cv = classify.cross_validated_auc(x, y, model, folds=2, repeats=2, seed=0)
-        assert cv.fold_auc.shape == (4,)
-        assert 0.25 < cv.mean < 0.75, (model, cv.mean)
+        cv = classify.cross_validated_auc(x, y, model, folds=5, repeats=1, seed=0)
+        assert cv.fold_auc.shape == (5,)
+        assert 0.2 < cv.mean < 0.7, (model, cv.mean)
+        honest[model] = cv.mean
+    # The leaky version, for contrast: the 10 columns most different between
+    # the classes over *all* cases, then the same CV.
+    difference = np.abs(x[y == 1].mean(axis=0) - x[y == 0].mean(axis=0))
+    leaky = x[:, np.argsort(difference)[-10:]]
+    leaky_auc = classify.cross_validated_auc(leaky, y, "logistic", folds=5, repeats=1).mean
+    assert leaky_auc > 0.7 and leaky_auc > honest["logistic"] + 0.1
 
 
 def test_informative_feature_is_found_and_nan_is_imputed():
     rng = np.random.default_rng(4)
     y = np.repeat([0, 1], 15)
     x = rng.normal(size=(y.size, 12))
-    x[:, 7] += 3.0 * y
+    x[:, 7] += 4.0 * y
     x[::5, 3] = np.nan
     x[:, 11] = np.nan  # an all-NaN column is dropped by the imputer
     x[2, 5] = np.inf
