@@ -23,7 +23,7 @@ from scipy.sparse.csgraph import connected_components
 
 from lesioncurv.surface.topology import edge_face_counts, face_areas, fans_per_vertex
 
-__all__ = ["area_spread", "clear_level", "collapse_short_edges"]
+__all__ = ["area_spread", "clear_level", "clear_level_in_place", "collapse_short_edges"]
 
 
 def clear_level(field: np.ndarray, *, level: float, clearance: float) -> np.ndarray:
@@ -33,9 +33,15 @@ def clear_level(field: np.ndarray, *, level: float, clearance: float) -> np.ndar
     pattern — hence the topology of the iso-surface — is unchanged.
     """
     result = np.array(field, dtype=np.float64, copy=True)
-    near = np.abs(result - level) < clearance
-    result[near] = np.where(result[near] >= level, level + clearance, level - clearance)
+    clear_level_in_place(result, level=level, clearance=clearance)
     return result
+
+
+def clear_level_in_place(field: np.ndarray, *, level: float, clearance: float) -> None:
+    """Apply :func:`clear_level` to a float64 array in place (no copy of a large field)."""
+    near = np.flatnonzero(np.abs(field.reshape(-1) - level) < clearance)
+    values = field.reshape(-1)[near]
+    field.reshape(-1)[near] = np.where(values >= level, level + clearance, level - clearance)
 
 
 def area_spread(vertices: np.ndarray, faces: np.ndarray) -> dict[str, float]:

@@ -47,8 +47,10 @@ def _recentre_interior_vertices(
     if not np.any(interior):
         return
     n = len(vertices)
-    rows = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1)
-    cols = faces[:, [1, 0, 2, 1, 0, 2]].reshape(-1)
+    # Only the faces round the (few) interior vertices hold their neighbours.
+    touching = faces[np.any(interior[faces], axis=1)]
+    rows = touching[:, [0, 1, 1, 2, 2, 0]].reshape(-1)
+    cols = touching[:, [1, 0, 2, 1, 0, 2]].reshape(-1)
     adjacency = sparse.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n)).tocsr()
     adjacency.data[:] = 1.0
     selected = adjacency[np.flatnonzero(interior)]

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 from scipy import ndimage
 
-from lesioncurv.surface.conditioning import clear_level
+from lesioncurv.surface.conditioning import clear_level_in_place
 from lesioncurv.surface.levelset import (
     distance_to_background,
     fine_factors,
@@ -143,7 +143,8 @@ def _level_set_mesh(
     field[[0, -1], :, :] = np.minimum(field[[0, -1], :, :], -fine_spacing.min())
     field[:, [0, -1], :] = np.minimum(field[:, [0, -1], :], -fine_spacing.min())
     field[:, :, [0, -1]] = np.minimum(field[:, :, [0, -1]], -fine_spacing.min())
-    field = clear_level(field, level=0.0, clearance=node_clearance * fine_spacing.min())
+    field = np.ascontiguousarray(field, dtype=np.float64)
+    clear_level_in_place(field, level=0.0, clearance=node_clearance * fine_spacing.min())
     vertices, faces = _zero_set_surface(field)
     if relax_iterations > 0:
         relaxed = relax_onto_level_set(

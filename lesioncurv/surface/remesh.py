@@ -47,58 +47,117 @@ def _cell(x: float, n: int) -> tuple[int, float]:
     return lower, x - lower
 
 
-@njit(cache=True, error_model="numpy")
-def _sample_trilinear(
-    field: np.ndarray, points: np.ndarray, want_values: bool
-) -> tuple[np.ndarray, np.ndarray]:
-    """Return the trilinear field and trilinear central-difference gradient at ``points``.
+@njit(cache=True, error_model="numpy", inline="always")
+def _sample_point(
+    field: np.ndarray, x: float, y: float, z: float
+) -> tuple[float, float, float, float]:
+    """Return the trilinear field and trilinear central-difference gradient at one point.
 
     The same numbers as ``map_coordinates(field, order=1, mode="nearest")`` and
     ``map_coordinates(np.gradient(field)[a], order=1, mode="nearest")`` (up to
-    the order of the additions), in one pass and without the gradient volumes.
+    the order of the additions), without the gradient volumes.
     """
-    count = points.shape[0]
     nx, ny, nz = field.shape
-    values = np.empty(count if want_values else 0)
+    bx, fx = _cell(x, nx)
+    by, fy = _cell(y, ny)
+    bz, fz = _cell(z, nz)
+    value = 0.0
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    interior = 1 <= bx and bx + 2 < nx and 1 <= by and by + 2 < ny and 1 <= bz and bz + 2 < nz
+    for di in range(2):
+        i = bx + di
+        wx = fx if di else 1.0 - fx
+        for dj in range(2):
+            j = by + dj
+            wxy = wx * (fy if dj else 1.0 - fy)
+            for dk in range(2):
+                k = bz + dk
+                weight = wxy * (fz if dk else 1.0 - fz)
+                value += weight * field[i, j, k]
+                if interior:
+                    # Central differences; x / 2.0 is exact, like np.gradient's.
+                    g0 += weight * ((field[i + 1, j, k] - field[i - 1, j, k]) / 2.0)
+                    g1 += weight * ((field[i, j + 1, k] - field[i, j - 1, k]) / 2.0)
+                    g2 += weight * ((field[i, j, k + 1] - field[i, j, k - 1]) / 2.0)
+                else:
+                    xlo, xhi, xdiv = _difference_nodes(i, nx)
+                    ylo, yhi, ydiv = _difference_nodes(j, ny)
+                    zlo, zhi, zdiv = _difference_nodes(k, nz)
+                    g0 += weight * ((field[xhi, j, k] - field[xlo, j, k]) / xdiv)
+                    g1 += weight * ((field[i, yhi, k] - field[i, ylo, k]) / ydiv)
+                    g2 += weight * ((field[i, j, zhi] - field[i, j, zlo]) / zdiv)
+    return value, g0, g1, g2
+
+
+@njit(cache=True, error_model="numpy")
+def _sample_trilinear(field: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return :func:`_sample_point`'s values ``(k,)`` and gradients ``(k, 3)`` at ``points``."""
+    count = points.shape[0]
+    values = np.empty(count)
     gradients = np.empty((count, 3))
     for p in range(count):
-        bx, fx = _cell(points[p, 0], nx)
-        by, fy = _cell(points[p, 1], ny)
-        bz, fz = _cell(points[p, 2], nz)
-        value = 0.0
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
-        interior = 1 <= bx and bx + 2 < nx and 1 <= by and by + 2 < ny and 1 <= bz and bz + 2 < nz
-        for di in range(2):
-            i = bx + di
-            wx = fx if di else 1.0 - fx
-            for dj in range(2):
-                j = by + dj
-                wxy = wx * (fy if dj else 1.0 - fy)
-                for dk in range(2):
-                    k = bz + dk
-                    weight = wxy * (fz if dk else 1.0 - fz)
-                    if want_values:
-                        value += weight * field[i, j, k]
-                    if interior:
-                        # Central differences; x / 2.0 is exact, like np.gradient's.
-                        g0 += weight * ((field[i + 1, j, k] - field[i - 1, j, k]) / 2.0)
-                        g1 += weight * ((field[i, j + 1, k] - field[i, j - 1, k]) / 2.0)
-                        g2 += weight * ((field[i, j, k + 1] - field[i, j, k - 1]) / 2.0)
-                    else:
-                        xlo, xhi, xdiv = _difference_nodes(i, nx)
-                        ylo, yhi, ydiv = _difference_nodes(j, ny)
-                        zlo, zhi, zdiv = _difference_nodes(k, nz)
-                        g0 += weight * ((field[xhi, j, k] - field[xlo, j, k]) / xdiv)
-                        g1 += weight * ((field[i, yhi, k] - field[i, ylo, k]) / ydiv)
-                        g2 += weight * ((field[i, j, zhi] - field[i, j, zlo]) / zdiv)
-        if want_values:
-            values[p] = value
+        value, g0, g1, g2 = _sample_point(field, points[p, 0], points[p, 1], points[p, 2])
+        values[p] = value
         gradients[p, 0] = g0
         gradients[p, 1] = g1
         gradients[p, 2] = g2
     return values, gradients
+
+
+@njit(cache=True, error_model="numpy")
+def _trilinear_sweep(
+    field: np.ndarray,
+    world: np.ndarray,
+    neighbour_mean: np.ndarray,
+    start: np.ndarray,
+    metric: np.ndarray,
+    step: float,
+    limit: float,
+    bound: float,
+    newton_steps: int,
+) -> np.ndarray:
+    """Return every vertex's proposed position (mm) after one relaxation sweep.
+
+    Per vertex, in one pass: the field normal at the vertex, a tangential move
+    ``step`` of the way to the neighbour mean (at most ``limit`` mm), Newton
+    steps back onto the zero set, and a pull back to within ``bound`` mm of
+    ``start``. The same operations as the sampler-based path of
+    :func:`relax_onto_level_set`, without its temporaries.
+    """
+    proposed = np.empty_like(world)
+    m0, m1, m2 = metric[0], metric[1], metric[2]
+    for v in range(world.shape[0]):
+        _, g0, g1, g2 = _sample_point(field, world[v, 0] / m0, world[v, 1] / m1, world[v, 2] / m2)
+        g0, g1, g2 = g0 / m0, g1 / m1, g2 / m2
+        norm = max(np.sqrt(g0 * g0 + g1 * g1 + g2 * g2), 1e-12)
+        n0, n1, n2 = g0 / norm, g1 / norm, g2 / norm
+        d0 = neighbour_mean[v, 0] - world[v, 0]
+        d1 = neighbour_mean[v, 1] - world[v, 1]
+        d2 = neighbour_mean[v, 2] - world[v, 2]
+        along = d0 * n0 + d1 * n1 + d2 * n2
+        d0 = (d0 - along * n0) * step
+        d1 = (d1 - along * n1) * step
+        d2 = (d2 - along * n2) * step
+        scale = min(1.0, limit / max(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), 1e-12))
+        x = (world[v, 0] + d0 * scale) / m0
+        y = (world[v, 1] + d1 * scale) / m1
+        z = (world[v, 2] + d2 * scale) / m2
+        for _ in range(newton_steps):
+            value, h0, h1, h2 = _sample_point(field, x, y, z)
+            offset = value / max(h0 * h0 + h1 * h1 + h2 * h2, 1e-12)
+            x = x - offset * h0
+            y = y - offset * h1
+            z = z - offset * h2
+        s0 = x * m0 - start[v, 0]
+        s1 = y * m1 - start[v, 1]
+        s2 = z * m2 - start[v, 2]
+        scale = min(1.0, bound / max(np.sqrt(s0 * s0 + s1 * s1 + s2 * s2), 1e-12))
+        proposed[v, 0] = start[v, 0] + s0 * scale
+        proposed[v, 1] = start[v, 1] + s1 * scale
+        proposed[v, 2] = start[v, 2] + s2 * scale
+    return proposed
 
 
 class FieldSampler:
@@ -129,14 +188,14 @@ class FieldSampler:
     def grad(self, points: np.ndarray) -> np.ndarray:
         """Return the field gradient (per index unit) at ``points`` (k, 3), trilinear."""
         points = np.ascontiguousarray(points, dtype=np.float64)
-        return _sample_trilinear(self.field, points, False)[1]
+        return _sample_trilinear(self.field, points)[1]
 
     def value_and_grad(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(value(points), grad(points))``, in one pass when the field is trilinear."""
         if self.order != 1:
             return self.value(points), self.grad(points)
         points = np.ascontiguousarray(points, dtype=np.float64)
-        return _sample_trilinear(self.field, points, True)
+        return _sample_trilinear(self.field, points)
 
     def project(self, points: np.ndarray, *, level: float = 0.0, steps: int = 2) -> np.ndarray:
         """Return ``points`` moved along the gradient onto ``field == level`` (Newton steps)."""
@@ -187,19 +246,25 @@ def relax_onto_level_set(
     normals = reference
     limit = max_shift * float(metric.min())
     bound = float(metric.min())
+    trilinear = sampler.order == 1
     for _ in range(int(iterations)):
-        target = _tangential_target(
-            world, umbrella @ world, sampler.grad(world / metric), metric, step, limit
-        )
-        proposed = sampler.project(target) * metric
-        # Newton steps can jump where the field is thin or flat: keep every
-        # vertex within one fine node of where marching cubes put it, and
-        # undo any move that folds a face.
-        proposed = _within(start, proposed, bound)
+        neighbour_mean = umbrella @ world
+        if trilinear:
+            proposed = _trilinear_sweep(
+                sampler.field, world, neighbour_mean, start, metric, step, limit, bound, 2
+            )
+        else:
+            target = _tangential_target(
+                world, neighbour_mean, sampler.grad(world / metric), metric, step, limit
+            )
+            # Newton steps can jump where the field is thin or flat: keep every
+            # vertex within one fine node of where marching cubes put it.
+            proposed = _within(start, sampler.project(target) * metric, bound)
+        # Undo any move that folds a face.
         world, normals = revert_folds_with_normals(
             world, proposed, faces, reference, previous_normals=normals
         )
-    return _revert_changed_shells(start, world, faces) / metric
+    return _revert_changed_shells(start, world, faces, umbrella) / metric
 
 
 @njit(cache=True, error_model="numpy")
@@ -253,17 +318,17 @@ def _within(start: np.ndarray, proposed: np.ndarray, bound: float) -> np.ndarray
     return result
 
 
-def _revert_changed_shells(start: np.ndarray, relaxed: np.ndarray, faces: np.ndarray) -> np.ndarray:
+def _revert_changed_shells(
+    start: np.ndarray, relaxed: np.ndarray, faces: np.ndarray, adjacency: sparse.spmatrix
+) -> np.ndarray:
     """Return ``relaxed`` with each sheet whose volume changed by >10% put back to ``start``.
 
     A sheet smaller than the grid (a blob of a few triangles) has no
     meaningful field normal, and relaxing it can turn it inside out.
+    ``adjacency`` is any matrix whose nonzeros are the mesh edges (the
+    umbrella operator).
     """
-    n = len(start)
-    rows = faces[:, [0, 1, 2]].reshape(-1)
-    cols = faces[:, [1, 2, 0]].reshape(-1)
-    graph = sparse.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-    count, sheet = connected_components(graph, directed=False)
+    count, sheet = connected_components(adjacency, directed=False)
     face_sheet = sheet[faces[:, 0]]
 
     def volumes(points: np.ndarray) -> np.ndarray:
