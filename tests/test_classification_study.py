@@ -86,6 +86,7 @@ def test_noise_features_give_chance_auc():
     assert leaky_auc > 0.7 and leaky_auc > honest["logistic"] + 0.1
 
 
+@pytest.mark.filterwarnings("ignore:Skipping features without any observed values")
 def test_informative_feature_is_found_and_nan_is_imputed():
     rng = np.random.default_rng(4)
     y = np.repeat([0, 1], 15)
