@@ -437,11 +437,9 @@ def _curvatures_range(
     H,
     G,
     vdir,
-    dir_c,
-    dir_s,
     acc,
 ):
-    """Faces lo:hi of :func:`face_and_vertex_curvatures` (H, G, vdir written if
+    """Faces lo:hi of :func:`face_and_vertex_curvatures` (H, G written if
     ``want_face_values``)."""
     E = np.empty((3, 3))
     C = np.empty((3, 3))  # corner normals
@@ -453,11 +451,8 @@ def _curvatures_range(
             if want_face_values:
                 H[t] = 0.0
                 G[t] = 0.0
-                for i in range(3):
-                    vdir[t, i] = 0.0
             for i in range(3):
-                dir_c[t, i] = 0.0
-                dir_s[t, i] = 0.0
+                vdir[t, i] = 0.0
             continue
         _corner_edges(V, F, t, E)
         for k in range(3):
@@ -516,12 +511,12 @@ def _curvatures_range(
         vx = ct * u[0] + st * w[0]
         vy = ct * u[1] + st * w[1]
         vz = ct * u[2] + st * w[2]
+        vdir[t, 0] = vx
+        vdir[t, 1] = vy
+        vdir[t, 2] = vz
         if want_face_values:
             H[t] = Ht
             G[t] = Gt
-            vdir[t, 0] = vx
-            vdir[t, 1] = vy
-            vdir[t, 2] = vz
         # barycentric: h = sum_j n_j x E_j
         h[0] = 0.0
         h[1] = 0.0
@@ -550,10 +545,10 @@ def _curvatures_range(
             ne2 = C[k, 0] * E[k2, 0] + C[k, 1] * E[k2, 1] + C[k, 2] * E[k2, 2]
             # cot φ = dots·(1/2A_t), bit-identical to face_basics' cotangent
             acc[p, 5] += (dots[t, k1] * inv) * ne1 - (dots[t, k2] * inv) * ne2
+            # v_t in the vertex frame; vertex_directions recomputes the same two dot
+            # products from the stored v_t (cheaper than storing six numbers per face)
             c = vx * frames[p, 0] + vy * frames[p, 1] + vz * frames[p, 2]
             sn = vx * frames[p, 3] + vy * frames[p, 4] + vz * frames[p, 5]
-            dir_c[t, k] = c
-            dir_s[t, k] = sn
             acc[p, 6] += phi[t, k] * (c * c - sn * sn)
             acc[p, 7] += phi[t, k] * 2.0 * c * sn
 
@@ -565,23 +560,21 @@ def face_and_vertex_curvatures(
 ):  # fmt: skip
     """One pass: per-face H_t, G_t = ω_t/A_t, v_t; per-vertex transfer sums of the
     triangular H and G, the barycentric corner means and the cotan Laplacian·n_p;
-    v_t in each corner's vertex frame (:func:`tangent_frame`) and its doubled-angle sums
-    (``acc`` (n, 8), channels as in ``_CURVATURE_CHANNELS``). The per-face H_t, G_t,
-    v_t arrays are filled only if ``want_face_values`` (else empty: the per-vertex
-    transfer does not need them stored)."""
+    the doubled-angle sums of v_t in each corner's vertex frame (:func:`tangent_frame`)
+    (``acc`` (n, 8), channels as in ``_CURVATURE_CHANNELS``). The per-face H_t and
+    G_t arrays are filled only if ``want_face_values`` (else empty: the per-vertex
+    transfer does not need them stored); v_t (m, 3) always (the directions need it)."""
     m = F.shape[0]
     mf = m if want_face_values else 0
     H = np.empty(mf)
     G = np.empty(mf)
-    vdir = np.empty((mf, 3))
-    dir_c = np.empty((m, 3))
-    dir_s = np.empty((m, 3))
+    vdir = np.empty((m, 3))
     acc = np.zeros((V.shape[0], _CURVATURE_CHANNELS))
     _curvatures_range(
         V, F, dbl, fn, dots, phi, tip, degen, vn, frames, omega, use_tip, area_weighting,
-        want_face_values, 0, m, H, G, vdir, dir_c, dir_s, acc,
+        want_face_values, 0, m, H, G, vdir, acc,
     )  # fmt: skip
-    return H, G, vdir, acc, dir_c, dir_s
+    return H, G, vdir, acc
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
@@ -594,17 +587,15 @@ def face_and_vertex_curvatures_parallel(
     mf = m if want_face_values else 0
     H = np.empty(mf)
     G = np.empty(mf)
-    vdir = np.empty((mf, 3))
-    dir_c = np.empty((m, 3))
-    dir_s = np.empty((m, 3))
+    vdir = np.empty((m, 3))
     parts = np.zeros((chunks, V.shape[0], _CURVATURE_CHANNELS))
     for c in prange(chunks):
         lo, hi = _chunk_bounds(m, chunks, c)
         _curvatures_range(
             V, F, dbl, fn, dots, phi, tip, degen, vn, frames, omega, use_tip, area_weighting,
-            want_face_values, lo, hi, H, G, vdir, dir_c, dir_s, parts[c],
+            want_face_values, lo, hi, H, G, vdir, parts[c],
         )  # fmt: skip
-    return H, G, vdir, sum_parts(parts), dir_c, dir_s
+    return H, G, vdir, sum_parts(parts)
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
@@ -623,15 +614,19 @@ def _half_angle(c2, s2):
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _signed_direction_sums_range(F, dir_c, dir_s, phi, degen, ref, lo, hi, acc):
+def _signed_direction_sums_range(F, vdir, frames, phi, degen, ref, lo, hi, acc):
     """Faces lo:hi: add ``±φ' v_t`` (sign of ``v_t·ref_p``) to ``acc`` (n, 2) in vertex frames."""
     for t in range(lo, hi):
         if degen[t]:
             continue
+        vx = vdir[t, 0]
+        vy = vdir[t, 1]
+        vz = vdir[t, 2]
         for k in range(3):
             p = F[t, k]
-            c = dir_c[t, k]
-            s = dir_s[t, k]
+            # the same expressions as in _curvatures_range, so the same bits
+            c = vx * frames[p, 0] + vy * frames[p, 1] + vz * frames[p, 2]
+            s = vx * frames[p, 3] + vy * frames[p, 4] + vz * frames[p, 5]
             wt = phi[t, k] if c * ref[p, 0] + s * ref[p, 1] >= 0.0 else -phi[t, k]
             acc[p, 0] += wt * c
             acc[p, 1] += wt * s
@@ -666,11 +661,11 @@ def _unit_vertex_directions(total, ref, frames):
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2, frames):
+def vertex_directions(F, vdir, phi, degen, c2, s2, frames):
     """Sign-coherent φ'-weighted sums of the face directions in each vertex frame (Eq. 22).
 
-    ``dir_c``, ``dir_s`` (m, 3): components of v_t in the frame of each corner's
-    vertex; ``c2``, ``s2`` (n,): the φ'-weighted doubled-angle sums. Reference:
+    ``vdir`` (m, 3): the face directions v_t, taken into the frame of each corner's
+    vertex (``frames``, (n, 6)); ``c2``, ``s2`` (n,): the φ'-weighted doubled-angle sums. Reference:
     their half angle (sign-free). Pass 1 signs each v_t by the reference and
     sums; pass 2 signs each v_t by that sum and sums again. Returns the unit
     vertex directions (n, 3): ``v̂_p/|v̂_p|`` in 3-D, the reference where ``v̂_p = 0``.
@@ -680,13 +675,13 @@ def vertex_directions(F, dir_c, dir_s, phi, degen, c2, s2, frames):
     signs = ref
     for _ in range(2):
         total = np.zeros((c2.shape[0], 2))
-        _signed_direction_sums_range(F, dir_c, dir_s, phi, degen, signs, 0, m, total)
+        _signed_direction_sums_range(F, vdir, frames, phi, degen, signs, 0, m, total)
         signs = total
     return _unit_vertex_directions(signs, ref, frames)
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
-def vertex_directions_parallel(F, dir_c, dir_s, phi, degen, c2, s2, frames, chunks):
+def vertex_directions_parallel(F, vdir, phi, degen, c2, s2, frames, chunks):
     """:func:`vertex_directions` with the two face passes over ``chunks`` ranges in parallel."""
     m = F.shape[0]
     ref = _direction_reference(c2, s2)
@@ -695,7 +690,7 @@ def vertex_directions_parallel(F, dir_c, dir_s, phi, degen, c2, s2, frames, chun
         parts = np.zeros((chunks, c2.shape[0], 2))
         for c in prange(chunks):
             lo, hi = _chunk_bounds(m, chunks, c)
-            _signed_direction_sums_range(F, dir_c, dir_s, phi, degen, signs, lo, hi, parts[c])
+            _signed_direction_sums_range(F, vdir, frames, phi, degen, signs, lo, hi, parts[c])
         signs = sum_parts(parts)
     return _unit_vertex_directions(signs, ref, frames)
 

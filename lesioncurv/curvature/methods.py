@@ -36,9 +36,9 @@ WEIGHTINGS = ("paper", "area")
 def _run_kernel(
     geom: MeshGeometry, weighting: str, face_values: bool = False
 ) -> dict[str, np.ndarray]:
-    """Run the one-pass face kernel: per-vertex transfer sums and, if ``face_values``,
-    the per-face H_t, G_t, v_t (else those are empty: :func:`curvatures` does not need
-    them stored).
+    """Run the one-pass face kernel: per-vertex transfer sums, the face directions v_t and,
+    if ``face_values``, the per-face H_t and G_t (else those are empty: :func:`curvatures`
+    does not need them stored).
 
     Transfer weights (Eq. 10) are ``φ'_tp`` (``"paper"``) or ``φ'_tp·A_t``
     (``"area"``), zero on degenerate faces. Where a vertex's non-degenerate
@@ -65,9 +65,9 @@ def _run_kernel(
     )
     chunks = parallel_chunks(geom.n_faces)
     if chunks > 1:
-        H, G, vdir, acc, dir_c, dir_s = _k.face_and_vertex_curvatures_parallel(*args, chunks)
+        H, G, vdir, acc = _k.face_and_vertex_curvatures_parallel(*args, chunks)
     else:
-        H, G, vdir, acc, dir_c, dir_s = _k.face_and_vertex_curvatures(*args)
+        H, G, vdir, acc = _k.face_and_vertex_curvatures(*args)
     return {
         "H": H,
         "G": G,
@@ -79,8 +79,6 @@ def _run_kernel(
         "b_num": acc[:, 3],
         "b_den": acc[:, 4],
         "lb_num": acc[:, 5],
-        "dir_c": dir_c,
-        "dir_s": dir_s,
         "c2": np.ascontiguousarray(acc[:, 6]),
         "s2": np.ascontiguousarray(acc[:, 7]),
         "frames": frames,
@@ -103,8 +101,7 @@ def _vertex_directions(geom: MeshGeometry, q: dict[str, np.ndarray]) -> np.ndarr
     """
     args = (
         geom.faces,
-        q["dir_c"],
-        q["dir_s"],
+        q["direction"],
         geom.projected_tip_angles,
         geom.degenerate,
         q["c2"],
@@ -274,6 +271,20 @@ def curvatures(
         On malformed meshes (shape, dtype, index range, non-finite coordinates).
     ValueError
         On unknown option values.
+
+    Notes
+    -----
+    Threads: the compiled kernels run serially unless
+    ``lesioncurv.curvature.geometry.PARALLEL_MIN_FACES`` is set (default
+    ``None``); then meshes with at least that many faces run the parallel
+    kernels on ``numba.get_num_threads()`` threads (at most 8 face chunks).
+    Pin them to one thread with ``numba.set_num_threads(1)`` or the
+    environment variable ``NUMBA_NUM_THREADS=1`` — a batch runner with one
+    case per worker process should. The parallel kernels sum each vertex's
+    face contributions per chunk and then over chunks, so values differ from
+    the serial ones by summation order only (≈ 1e-16 relative; more in
+    quantities that cancel, such as the angle deficit). See
+    ``docs/methods.md``, "Implementation and speed".
     """
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
