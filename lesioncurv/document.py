@@ -26,6 +26,7 @@ from lesioncurv.descriptors.per_lesion import (
     DEFAULT_METHODS,
     DEFAULT_SPECTRUM_BINS,
     METHODS,
+    NUMERICAL_ZERO,
     QUANTITIES,
 )
 from lesioncurv.descriptors.statistics import DEFAULT_PERCENTILES
@@ -87,6 +88,9 @@ def features_markdown() -> str:
         "- Signs and units follow SPEC.md: a sphere of radius R has H = +1/R, G = +1/R²;",
         "  H, k1, k2, kappa_G and curvedness in 1/mm, G in 1/mm².",
         "- Every statistic is **area-weighted** with the per-vertex area A_p/3.",
+        f"- A curvature with |kappa|·R_eq < {NUMERICAL_ZERO:g} (|G|·R_eq² for G) counts as 0:",
+        "  flat terraces of raw meshes give ±1e-18 rounding noise whose sign would",
+        "  otherwise scatter percentiles and the shape index.",
         "- `sd` is the population standard deviation; `kurtosis` is the **excess** kurtosis",
         "  (0 for a normal distribution); a point mass (sd ≈ 0) has skewness and kurtosis 0.",
         "- Percentiles are the weighted averaged inverse CDF (Hyndman & Fan definition 2,",

@@ -238,3 +238,23 @@ def test_with_the_curvature_engine():
     assert row["vertex_G_integral"] == pytest.approx(4 * np.pi, rel=1e-9)  # exact angle deficit
     assert list(shape_feature_names()) == list(features)
     assert set(DEFAULT_SPECTRUM_BINS) == {"H", "kappa_G", "shape_index"}
+
+
+def test_rounding_noise_around_zero_counts_as_zero():
+    """±1e-18 noise on flat terraces must not scatter percentiles or the shape index."""
+    _, fields, area = _sphere_fields()
+    flat = {key: np.zeros_like(value) for key, value in fields.items() if value.ndim == 1}
+    flat["vertex_area"] = area
+    flat["principal_direction"] = fields["principal_direction"]
+    rng = np.random.default_rng(1)
+    noisy = dict(flat)
+    for key, value in flat.items():
+        if key not in ("vertex_area",) and value.ndim == 1:
+            noisy[key] = value + rng.choice([-1e-18, 1e-18], size=value.shape)
+    exact = _row(flat, area, directions=False)
+    jittered = _row(noisy, area, directions=False)
+    assert exact.keys() == jittered.keys()
+    for key in exact:
+        assert exact[key] == jittered[key] or (
+            math.isnan(exact[key]) and math.isnan(jittered[key])
+        ), key

@@ -600,25 +600,39 @@ def _field(fields: Mapping[str, np.ndarray], key: str, n: int, method: str) -> n
     return array
 
 
+#: Dimensionless curvature (kappa·R_eq, G·R_eq²) below which a value is zero.
+#: Flat terraces of raw marching-cubes meshes give ±1e-18-sized rounding noise
+#: where the exact value is 0; left alone, its sign scatters percentiles and
+#: the shape index (undefined at a planar point) between ±1.
+NUMERICAL_ZERO = 1e-9
+
+
+def _snap_to_zero(values: np.ndarray, r_eq: float, size_power: int) -> np.ndarray:
+    if not (np.isfinite(r_eq) and r_eq > 0.0):
+        return values
+    threshold = NUMERICAL_ZERO / r_eq**size_power
+    return np.where(np.abs(values) < threshold, 0.0, values)
+
+
 def _method_quantities(
-    method: CurvatureMethod, fields: Mapping[str, np.ndarray], n: int
+    method: CurvatureMethod, fields: Mapping[str, np.ndarray], n: int, r_eq: float
 ) -> dict[str, np.ndarray]:
     values: dict[str, np.ndarray] = {}
     with np.errstate(invalid="ignore", over="ignore"):
         if method.H is not None:
-            values["H"] = _field(fields, method.H, n, method.name)
+            values["H"] = _snap_to_zero(_field(fields, method.H, n, method.name), r_eq, 1)
         if method.G is not None:
-            values["G"] = _field(fields, method.G, n, method.name)
+            values["G"] = _snap_to_zero(_field(fields, method.G, n, method.name), r_eq, 2)
             values["kappa_G"] = kappa_gaussian(values["G"])
         if method.k1 is not None and method.k2 is not None:
             if method.k1 in fields and method.k2 in fields:
-                k1 = _field(fields, method.k1, n, method.name)
-                k2 = _field(fields, method.k2, n, method.name)
+                k1 = _snap_to_zero(_field(fields, method.k1, n, method.name), r_eq, 1)
+                k2 = _snap_to_zero(_field(fields, method.k2, n, method.name), r_eq, 1)
             else:
                 paired = values["G"] if method.G is not None else None
                 if paired is None:
                     assert method.paired_G is not None
-                    paired = _field(fields, method.paired_G, n, method.name)
+                    paired = _snap_to_zero(_field(fields, method.paired_G, n, method.name), r_eq, 2)
                 k1, k2 = principal_curvatures(values["H"], paired)
             values["k1"], values["k2"] = k1, k2
             values["shape_index"] = shape_index(k1, k2)
@@ -765,7 +779,7 @@ def curvature_descriptors(
     }
     for name in o.methods:
         method = METHODS[name]
-        quantities = _method_quantities(method, fields, n)
+        quantities = _method_quantities(method, fields, n, r)
         values.update(_method_values(method, quantities, area, r, o))
     if o.directions:
         if slice_axis is None:
