@@ -11,12 +11,12 @@ See docs/batch.md for resuming, fault isolation and clusters.
 """
 
 from lesioncurv.batch.cases import Case, derive_case_id, read_cases_csv
-from lesioncurv.batch.csvio import IDENTITY_COLUMNS, TIMING_COLUMNS, format_cell
+from lesioncurv.batch.csvio import REQUIRED_COLUMNS, TIMING_COLUMNS, format_cell
 from lesioncurv.batch.errors import BatchError, CasesFileError, OutputConflictError
 from lesioncurv.batch.runner import BatchSummary, default_jobs, run_batch
 
 __all__ = [
-    "IDENTITY_COLUMNS",
+    "REQUIRED_COLUMNS",
     "TIMING_COLUMNS",
     "BatchError",
     "BatchSummary",

@@ -30,9 +30,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from lesioncurv.batch.errors import BatchError, OutputConflictError
+from lesioncurv.rows import TIMING_COLUMNS
 
 __all__ = [
-    "IDENTITY_COLUMNS",
+    "REQUIRED_COLUMNS",
     "TIMING_COLUMNS",
     "Block",
     "ResultsFile",
@@ -40,10 +41,9 @@ __all__ = [
     "output_header",
 ]
 
-#: Columns every feature row starts with (lesioncurv.rows.row_columns contract).
-IDENTITY_COLUMNS: tuple[str, ...] = ("case_id", "status", "error", "source", "label", "component")
-#: Columns whose values depend on the machine and the run, not on the input.
-TIMING_COLUMNS: tuple[str, ...] = ("elapsed_s",)
+#: Columns every row must have, whatever the case function (the subset of
+#: lesioncurv.rows.REQUIRED_COLUMNS an error row fills in).
+REQUIRED_COLUMNS: tuple[str, ...] = ("case_id", "status", "error", "source", "label", "component")
 _SIDECAR_SUFFIX = ".batch.json"
 _SIDECAR_FORMAT = 1
 
@@ -87,7 +87,7 @@ def output_header(row_columns: Sequence[str], extra_columns: Sequence[str]) -> l
         ``row_columns`` lacks an identity column, or an extra column repeats one.
     """
     columns = list(row_columns)
-    missing = [name for name in IDENTITY_COLUMNS if name not in columns]
+    missing = [name for name in REQUIRED_COLUMNS if name not in columns]
     if missing:
         raise OutputConflictError(f"row columns lack the identity column(s) {', '.join(missing)}")
     clashes = [name for name in extra_columns if name in columns]
@@ -96,10 +96,11 @@ def output_header(row_columns: Sequence[str], extra_columns: Sequence[str]) -> l
             f"cases column(s) {', '.join(clashes)} clash with feature row columns; "
             "rename them in the cases CSV"
         )
-    if "elapsed_s" in columns:
-        split = columns.index("elapsed_s")
+    timing = [name for name in TIMING_COLUMNS if name in columns]
+    if timing:
+        split = columns.index(timing[0])
     else:
-        split = max(columns.index(name) for name in IDENTITY_COLUMNS) + 1
+        split = max(columns.index(name) for name in REQUIRED_COLUMNS) + 1
     return columns[:split] + list(extra_columns) + columns[split:]
 
 
