@@ -106,27 +106,28 @@ def _sample_trilinear(field: np.ndarray, points: np.ndarray) -> tuple[np.ndarray
     return values, gradients
 
 
+# The sweep runs as three passes over the vertices (tangential target, Newton
+# step, Newton step + bound) rather than one: within a vertex the three field
+# samples depend on each other, so a fused loop waits on memory; separate
+# passes keep many independent samples in flight (measured 3.3 ms fused
+# against 2.4 ms for three passes, 17,500 vertices).
+
+
 @njit(cache=True, error_model="numpy")
-def _trilinear_sweep(
+def _tangential_targets(
     field: np.ndarray,
     world: np.ndarray,
     neighbour_mean: np.ndarray,
-    start: np.ndarray,
     metric: np.ndarray,
     step: float,
     limit: float,
-    bound: float,
-    newton_steps: int,
 ) -> np.ndarray:
-    """Return every vertex's proposed position (mm) after one relaxation sweep.
+    """Return (index units) each vertex moved ``step`` of the way towards its neighbour mean.
 
-    Per vertex, in one pass: the field normal at the vertex, a tangential move
-    ``step`` of the way to the neighbour mean (at most ``limit`` mm), Newton
-    steps back onto the zero set, and a pull back to within ``bound`` mm of
-    ``start``. The same operations as the sampler-based path of
-    :func:`relax_onto_level_set`, without its temporaries.
+    The move is tangential: projected onto the plane normal to the field
+    gradient (per mm) at the vertex, and shortened to at most ``limit`` mm.
     """
-    proposed = np.empty_like(world)
+    target = np.empty_like(world)
     m0, m1, m2 = metric[0], metric[1], metric[2]
     for v in range(world.shape[0]):
         _, g0, g1, g2 = _sample_point(field, world[v, 0] / m0, world[v, 1] / m1, world[v, 2] / m2)
@@ -141,23 +142,36 @@ def _trilinear_sweep(
         d1 = (d1 - along * n1) * step
         d2 = (d2 - along * n2) * step
         scale = min(1.0, limit / max(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), 1e-12))
-        x = (world[v, 0] + d0 * scale) / m0
-        y = (world[v, 1] + d1 * scale) / m1
-        z = (world[v, 2] + d2 * scale) / m2
-        for _ in range(newton_steps):
-            value, h0, h1, h2 = _sample_point(field, x, y, z)
-            offset = value / max(h0 * h0 + h1 * h1 + h2 * h2, 1e-12)
-            x = x - offset * h0
-            y = y - offset * h1
-            z = z - offset * h2
-        s0 = x * m0 - start[v, 0]
-        s1 = y * m1 - start[v, 1]
-        s2 = z * m2 - start[v, 2]
+        target[v, 0] = (world[v, 0] + d0 * scale) / m0
+        target[v, 1] = (world[v, 1] + d1 * scale) / m1
+        target[v, 2] = (world[v, 2] + d2 * scale) / m2
+    return target
+
+
+@njit(cache=True, error_model="numpy")
+def _newton_step(field: np.ndarray, points: np.ndarray) -> None:
+    """Move ``points`` (index units, in place) one Newton step towards ``field == 0``."""
+    for v in range(points.shape[0]):
+        value, g0, g1, g2 = _sample_point(field, points[v, 0], points[v, 1], points[v, 2])
+        offset = value / max(g0 * g0 + g1 * g1 + g2 * g2, 1e-12)
+        points[v, 0] -= offset * g0
+        points[v, 1] -= offset * g1
+        points[v, 2] -= offset * g2
+
+
+@njit(cache=True, error_model="numpy")
+def _within(start: np.ndarray, proposed: np.ndarray, bound: float) -> np.ndarray:
+    """Return ``proposed`` pulled back to at most ``bound`` from ``start`` (per vertex)."""
+    result = np.empty_like(proposed)
+    for v in range(start.shape[0]):
+        s0 = proposed[v, 0] - start[v, 0]
+        s1 = proposed[v, 1] - start[v, 1]
+        s2 = proposed[v, 2] - start[v, 2]
         scale = min(1.0, bound / max(np.sqrt(s0 * s0 + s1 * s1 + s2 * s2), 1e-12))
-        proposed[v, 0] = start[v, 0] + s0 * scale
-        proposed[v, 1] = start[v, 1] + s1 * scale
-        proposed[v, 2] = start[v, 2] + s2 * scale
-    return proposed
+        result[v, 0] = start[v, 0] + s0 * scale
+        result[v, 1] = start[v, 1] + s1 * scale
+        result[v, 2] = start[v, 2] + s2 * scale
+    return result
 
 
 class FieldSampler:
@@ -250,16 +264,19 @@ def relax_onto_level_set(
     for _ in range(int(iterations)):
         neighbour_mean = umbrella @ world
         if trilinear:
-            proposed = _trilinear_sweep(
-                sampler.field, world, neighbour_mean, start, metric, step, limit, bound, 2
-            )
+            target = _tangential_targets(sampler.field, world, neighbour_mean, metric, step, limit)
+            for _newton in range(2):
+                _newton_step(sampler.field, target)
+            projected = target
         else:
-            target = _tangential_target(
-                world, neighbour_mean, sampler.grad(world / metric), metric, step, limit
+            gradient = sampler.grad(world / metric)
+            target = _tangential_targets_from_gradient(
+                world, neighbour_mean, gradient, metric, step, limit
             )
-            # Newton steps can jump where the field is thin or flat: keep every
-            # vertex within one fine node of where marching cubes put it.
-            proposed = _within(start, sampler.project(target) * metric, bound)
+            projected = sampler.project(target)
+        # Newton steps can jump where the field is thin or flat: keep every
+        # vertex within one fine node of where marching cubes put it.
+        proposed = _within(start, projected * metric, bound)
         # Undo any move that folds a face.
         world, normals = revert_folds_with_normals(
             world, proposed, faces, reference, previous_normals=normals
@@ -267,8 +284,7 @@ def relax_onto_level_set(
     return _revert_changed_shells(start, world, faces, umbrella) / metric
 
 
-@njit(cache=True, error_model="numpy")
-def _tangential_target(
+def _tangential_targets_from_gradient(
     world: np.ndarray,
     neighbour_mean: np.ndarray,
     index_gradient: np.ndarray,
@@ -276,46 +292,15 @@ def _tangential_target(
     step: float,
     limit: float,
 ) -> np.ndarray:
-    """Return (index units) each vertex moved ``step`` of the way towards its neighbour mean.
-
-    The move is tangential: projected onto the plane normal to the field gradient (per
-    mm) and shortened to at most ``limit`` mm.
-    """
-    target = np.empty_like(world)
-    for v in range(world.shape[0]):
-        g0 = index_gradient[v, 0] / metric[0]
-        g1 = index_gradient[v, 1] / metric[1]
-        g2 = index_gradient[v, 2] / metric[2]
-        norm = max(np.sqrt(g0 * g0 + g1 * g1 + g2 * g2), 1e-12)
-        n0, n1, n2 = g0 / norm, g1 / norm, g2 / norm
-        m0 = neighbour_mean[v, 0] - world[v, 0]
-        m1 = neighbour_mean[v, 1] - world[v, 1]
-        m2 = neighbour_mean[v, 2] - world[v, 2]
-        along = m0 * n0 + m1 * n1 + m2 * n2
-        m0 = (m0 - along * n0) * step
-        m1 = (m1 - along * n1) * step
-        m2 = (m2 - along * n2) * step
-        length = max(np.sqrt(m0 * m0 + m1 * m1 + m2 * m2), 1e-12)
-        scale = min(1.0, limit / length)
-        target[v, 0] = (world[v, 0] + m0 * scale) / metric[0]
-        target[v, 1] = (world[v, 1] + m1 * scale) / metric[1]
-        target[v, 2] = (world[v, 2] + m2 * scale) / metric[2]
-    return target
-
-
-@njit(cache=True, error_model="numpy")
-def _within(start: np.ndarray, proposed: np.ndarray, bound: float) -> np.ndarray:
-    """Return ``proposed`` pulled back to at most ``bound`` from ``start`` (per vertex)."""
-    result = np.empty_like(proposed)
-    for v in range(start.shape[0]):
-        s0 = proposed[v, 0] - start[v, 0]
-        s1 = proposed[v, 1] - start[v, 1]
-        s2 = proposed[v, 2] - start[v, 2]
-        scale = min(1.0, bound / max(np.sqrt(s0 * s0 + s1 * s1 + s2 * s2), 1e-12))
-        result[v, 0] = start[v, 0] + s0 * scale
-        result[v, 1] = start[v, 1] + s1 * scale
-        result[v, 2] = start[v, 2] + s2 * scale
-    return result
+    """:func:`_tangential_targets` with the gradient given (fields sampled by spline)."""
+    gradient = index_gradient / metric  # per mm
+    normal = gradient / np.maximum(np.linalg.norm(gradient, axis=1, keepdims=True), 1e-12)
+    move = neighbour_mean - world
+    move -= np.einsum("ij,ij->i", move, normal)[:, None] * normal
+    move *= step
+    length = np.linalg.norm(move, axis=1, keepdims=True)
+    move *= np.minimum(1.0, limit / np.maximum(length, 1e-12))
+    return (world + move) / metric
 
 
 def _revert_changed_shells(

@@ -20,16 +20,56 @@ _TAUBIN_LAMBDA = 0.5
 _TAUBIN_MU = -0.53
 
 
+@njit(cache=True)
+def _neighbour_lists(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return CSR ``(indptr, indices)`` of each vertex's distinct neighbours, sorted.
+
+    A counting sort of the faces' six directed vertex pairs, then a sort and
+    de-duplication of every (short) row: no global sort of all the edges.
+    """
+    counts = np.zeros(n_vertices + 1, dtype=np.int64)
+    for f in range(faces.shape[0]):
+        for corner in range(3):
+            counts[faces[f, corner] + 1] += 2
+    for v in range(n_vertices):
+        counts[v + 1] += counts[v]
+    filled = counts[:-1].copy()
+    neighbours = np.empty(counts[-1], dtype=np.int64)
+    for f in range(faces.shape[0]):
+        for corner in range(3):
+            v = faces[f, corner]
+            neighbours[filled[v]] = faces[f, (corner + 1) % 3]
+            neighbours[filled[v] + 1] = faces[f, (corner + 2) % 3]
+            filled[v] += 2
+    indptr = np.zeros(n_vertices + 1, dtype=np.int64)
+    indices = np.empty(counts[-1], dtype=np.int64)
+    size = 0
+    for v in range(n_vertices):
+        first, stop = counts[v], counts[v + 1]
+        # Insertion sort in place: rows hold a dozen entries.
+        for position in range(first + 1, stop):
+            value = neighbours[position]
+            other = position - 1
+            while other >= first and neighbours[other] > value:
+                neighbours[other + 1] = neighbours[other]
+                other -= 1
+            neighbours[other + 1] = value
+        for position in range(first, stop):
+            if position == first or neighbours[position] != neighbours[position - 1]:
+                indices[size] = neighbours[position]
+                size += 1
+        indptr[v + 1] = size
+    return indptr, indices[:size]
+
+
 def umbrella_operator(faces: np.ndarray, n_vertices: int) -> sparse.csr_matrix:
     """Return the row-normalised vertex adjacency matrix (mean of the 1-ring neighbours)."""
-    rows = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1)
-    cols = faces[:, [1, 0, 2, 1, 0, 2]].reshape(-1)
-    adjacency = sparse.coo_matrix(
-        (np.ones(len(rows)), (rows, cols)), shape=(n_vertices, n_vertices)
-    ).tocsr()
-    adjacency.data[:] = 1.0  # each edge appears in two faces: count it once
-    degree = np.asarray(adjacency.sum(axis=1)).reshape(-1)
-    return sparse.diags(1.0 / np.maximum(degree, 1.0)) @ adjacency
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    indptr, indices = _neighbour_lists(faces, int(n_vertices))
+    # Each edge counts once however many faces hold it.
+    degree = np.diff(indptr)
+    data = np.repeat(1.0 / np.maximum(degree, 1.0), degree)
+    return sparse.csr_matrix((data, indices, indptr), shape=(n_vertices, n_vertices))
 
 
 @njit(cache=True, error_model="numpy")
