@@ -322,17 +322,72 @@ def _keep_detail(
     the body is smooth, but still covers a spicule that is wider than the
     margin: the union (pointwise max) keeps the spicule and the smooth body.
     """
-    # The unsmoothed field's own normal: across a spicule, not along the body's.
-    gradient = np.stack(np.gradient(unsmoothed, *fine_spacing), axis=-1)
-    gradient /= np.maximum(np.linalg.norm(gradient, axis=-1, keepdims=True), 1e-12)
-    # Support function of the voxel box: how far a voxel corner reaches along n.
-    half_extent = 0.5 * np.abs(gradient) @ spacing
-    detail = unsmoothed - margin * half_extent
-    # Polynomial smooth maximum (a quarter fine node wide) instead of max(): no
-    # crease where body and spicule meet, so relaxation cannot fold it.
-    width = 0.25 * float(fine_spacing.min())
-    blend = np.clip(0.5 + 0.5 * (smoothed - detail) / width, 0.0, 1.0)
-    return detail + blend * (smoothed - detail) + width * blend * (1.0 - blend)
+    # One compiled pass over the fine grid instead of np.gradient's three
+    # volumes and their normalised stack (same formulas, same order).
+    return _detail_union(
+        np.ascontiguousarray(smoothed, dtype=np.float64),
+        np.ascontiguousarray(unsmoothed, dtype=np.float64),
+        np.asarray(spacing, dtype=np.float64),
+        np.asarray(fine_spacing, dtype=np.float64),
+        float(margin),
+        0.25 * float(fine_spacing.min()),
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def _gradient_component(field: np.ndarray, i: int, j: int, k: int, axis: int, step: float) -> float:
+    """Return ``np.gradient(field, step, axis=axis)`` at node (i, j, k) (edge order 1)."""
+    n = field.shape[axis]
+    index = (i, j, k)[axis]
+    lo = index - 1 if index > 0 else 0
+    hi = index + 1 if index < n - 1 else n - 1
+    if axis == 0:
+        difference = field[hi, j, k] - field[lo, j, k]
+    elif axis == 1:
+        difference = field[i, hi, k] - field[i, lo, k]
+    else:
+        difference = field[i, j, hi] - field[i, j, lo]
+    if 0 < index < n - 1:
+        return difference / (2.0 * step)
+    return difference / step
+
+
+@njit(cache=True, error_model="numpy")
+def _detail_union(
+    smoothed: np.ndarray,
+    unsmoothed: np.ndarray,
+    spacing: np.ndarray,
+    fine_spacing: np.ndarray,
+    margin: float,
+    width: float,
+) -> np.ndarray:
+    """Return the smooth maximum of ``smoothed`` and the eroded ``unsmoothed`` (see _keep_detail).
+
+    Per node: the unsmoothed field's own normal (its gradient, normalised —
+    across a spicule, not along the body), the support function of the voxel
+    box along it (``0.5·Σ|n_a|·s_a``: how far a voxel corner reaches), the
+    eroded field, and a polynomial smooth maximum ``width`` wide (no crease
+    where body and spicule meet, so relaxation cannot fold it).
+    """
+    nx, ny, nz = unsmoothed.shape
+    result = np.empty_like(unsmoothed)
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                g0 = _gradient_component(unsmoothed, i, j, k, 0, fine_spacing[0])
+                g1 = _gradient_component(unsmoothed, i, j, k, 1, fine_spacing[1])
+                g2 = _gradient_component(unsmoothed, i, j, k, 2, fine_spacing[2])
+                norm = max(np.sqrt(g0 * g0 + g1 * g1 + g2 * g2), 1e-12)
+                half_extent = 0.5 * (
+                    abs(g0 / norm) * spacing[0]
+                    + abs(g1 / norm) * spacing[1]
+                    + abs(g2 / norm) * spacing[2]
+                )
+                detail = unsmoothed[i, j, k] - margin * half_extent
+                body = smoothed[i, j, k]
+                blend = min(max(0.5 + 0.5 * (body - detail) / width, 0.0), 1.0)
+                result[i, j, k] = detail + blend * (body - detail) + width * blend * (1.0 - blend)
+    return result
 
 
 def _taubin(
