@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from lesioncurv.cli import main
+from lesioncurv.config import load_config
 from lesioncurv.errors import ConfigError
 from lesioncurv.report import write_report
 from lesioncurv.report.render import cluster_decimate
@@ -21,6 +22,7 @@ DATA = Path(__file__).parent / "data"
 BREAST = DATA / "pyradiomics" / "breast1_label.nrrd"
 IBSI_MASK = DATA / "ibsi" / "mask.nii.gz"
 PHANTOM = Path(__file__).parent.parent / "phantoms" / "data" / "spiculated_aniso.nii.gz"
+SURFACE = load_config()["surfaces"][0]["name"]  # descriptor column prefix of the default
 
 
 def _assert_real_picture(path: Path, *, min_height: int, min_width: int) -> np.ndarray:
@@ -68,7 +70,7 @@ def test_lesion_html_embeds_the_png_and_the_values(tmp_path: Path) -> None:
     assert png.startswith(b"\x89PNG\r\n\x1a\n")
     (tmp_path / "embedded.png").write_bytes(png)
     _assert_real_picture(tmp_path / "embedded.png", min_height=1000, min_width=1200)
-    assert "shape_sphericity" in page and "raw_triangular_H_norm_p95" in page
+    assert "shape_sphericity" in page and f"{SURFACE}_triangular_H_norm_p95" in page
 
 
 def test_several_lesions_draw_the_largest_and_list_all(tmp_path: Path) -> None:
@@ -129,10 +131,10 @@ def test_cohort_png_is_a_real_picture(features_csv: Path, tmp_path: Path) -> Non
 
 def test_cli_cohort_columns_and_html(features_csv: Path, tmp_path: Path) -> None:
     output = tmp_path / "cohort.html"
-    columns = ["shape_sphericity", "raw_triangular_H_norm_p95"]
+    columns = ["shape_sphericity", f"{SURFACE}_triangular_H_norm_p95"]
     assert main(["report", str(features_csv), "-o", str(output), "--columns", *columns]) == 0
     page = output.read_text(encoding="utf-8")
-    assert "<img" in page and "malignant" in page and "raw_triangular_H_norm_p95" in page
+    assert "<img" in page and "malignant" in page and columns[1] in page
 
 
 def test_cohort_unknown_column_is_a_config_error(features_csv: Path, tmp_path: Path) -> None:

@@ -121,9 +121,11 @@ def test_relabelling_changes_nothing_but_the_label():
     a = extract(mask, config=FAST)[0]
     b = extract(relabelled, config=FAST)[0]
     assert b["label"] == 7
+    varying = {"label", "source", "case_id", "elapsed_s"}
     for column in a:
-        if column.startswith(("shape_", "raw_")):
-            assert a[column] == b[column] or (math.isnan(a[column]) and math.isnan(b[column]))
+        if column not in varying:
+            same = a[column] == b[column]
+            assert same or (math.isnan(a[column]) and math.isnan(b[column])), column
 
 
 def test_label_selection_and_absent_label():
