@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sparse
+from numba import njit
 from scipy import ndimage
 from scipy.sparse.csgraph import connected_components
 
@@ -37,11 +38,20 @@ def clear_level(field: np.ndarray, *, level: float, clearance: float) -> np.ndar
     return result
 
 
+@njit(cache=True, error_model="numpy")
+def _clear_level_kernel(values: np.ndarray, level: float, clearance: float) -> None:
+    """One pass of :func:`clear_level` over a flat float64 array, in place."""
+    for index in range(values.shape[0]):
+        value = values[index]
+        if abs(value - level) < clearance:
+            values[index] = level + clearance if value >= level else level - clearance
+
+
 def clear_level_in_place(field: np.ndarray, *, level: float, clearance: float) -> None:
-    """Apply :func:`clear_level` to a float64 array in place (no copy of a large field)."""
-    near = np.flatnonzero(np.abs(field.reshape(-1) - level) < clearance)
-    values = field.reshape(-1)[near]
-    field.reshape(-1)[near] = np.where(values >= level, level + clearance, level - clearance)
+    """Apply :func:`clear_level` to a C-contiguous float64 array in place (no copy, one pass)."""
+    if field.dtype != np.float64 or not field.flags.c_contiguous:
+        raise ValueError("clear_level_in_place needs a C-contiguous float64 array")
+    _clear_level_kernel(field.reshape(-1), float(level), float(clearance))
 
 
 def area_spread(vertices: np.ndarray, faces: np.ndarray) -> dict[str, float]:

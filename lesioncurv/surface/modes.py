@@ -96,18 +96,32 @@ def _zero_set_surface(field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     cubes over the box of the inside nodes plus one node gives the same
     vertices and faces in the same order (no other cube has a sign change).
     """
-    inside = field > 0.0
-    start, stop = [], []
-    for axis in range(3):
-        others = tuple(a for a in range(3) if a != axis)
-        present = np.flatnonzero(inside.any(axis=others))
-        if len(present) == 0:
-            return level_set_surface(field, level=0.0)
-        start.append(max(int(present[0]) - 1, 0))
-        stop.append(min(int(present[-1]) + 2, field.shape[axis]))
-    box = tuple(slice(a, b) for a, b in zip(start, stop, strict=True))
+    lowest, highest = _positive_box(np.ascontiguousarray(field))
+    if lowest[0] > highest[0]:
+        return level_set_surface(field, level=0.0)  # nothing inside
+    start = np.maximum(lowest - 1, 0)
+    stop = np.minimum(highest + 2, field.shape)
+    box = tuple(slice(int(a), int(b)) for a, b in zip(start, stop, strict=True))
     vertices, faces = level_set_surface(field[box], level=0.0)
-    return vertices + np.array(start, dtype=np.float64), faces
+    return vertices + start.astype(np.float64), faces
+
+
+@njit(cache=True)
+def _positive_box(field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the lowest and highest index per axis of the nodes where ``field > 0`` (one pass)."""
+    lowest = np.array(field.shape, dtype=np.int64)
+    highest = np.full(3, -1, dtype=np.int64)
+    for i in range(field.shape[0]):
+        for j in range(field.shape[1]):
+            for k in range(field.shape[2]):
+                if field[i, j, k] > 0.0:
+                    lowest[0] = min(lowest[0], i)
+                    lowest[1] = min(lowest[1], j)
+                    lowest[2] = min(lowest[2], k)
+                    highest[0] = max(highest[0], i)
+                    highest[1] = max(highest[1], j)
+                    highest[2] = max(highest[2], k)
+    return lowest, highest
 
 
 def _level_set_mesh(
