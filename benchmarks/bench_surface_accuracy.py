@@ -15,7 +15,7 @@ Prints markdown tables (the ones in ``docs/surfaces.md``):
 Ground truth: ``phantoms.ground_truth`` (exact curvature at the nearest surface
 point of every vertex). Run from the repository root::
 
-    python benchmarks/bench_surface_accuracy.py            # everything (~5 min)
+    python benchmarks/bench_surface_accuracy.py            # everything (~10 s)
     python benchmarks/bench_surface_accuracy.py --quick    # sphere only
 """
 
@@ -34,6 +34,7 @@ from lesioncurv import SURFACE_MODES, curvatures, surface_from_mask
 from lesioncurv.surface.conditioning import area_spread, collapse_short_edges
 from phantoms import (
     Ellipsoid,
+    Shape,
     Sphere,
     Torus,
     ground_truth,
@@ -53,8 +54,8 @@ G_METHODS = ("triangular", "vertex")
 OFFSET = (0.31, 0.17, 0.43)  # sub-voxel offset of the shape centre, voxels
 
 
-def shapes(quick: bool) -> dict[str, object]:
-    found: dict[str, object] = {"sphere r10": Sphere(radius=10.0)}
+def shapes(quick: bool) -> dict[str, Shape]:
+    found: dict[str, Shape] = {"sphere r10": Sphere(radius=10.0)}
     if not quick:
         found["ellipsoid 12×8×6"] = Ellipsoid(semi_axes=(12.0, 8.0, 6.0))
         found["torus 10/4"] = Torus(major_radius=10.0, minor_radius=4.0)
