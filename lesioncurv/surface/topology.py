@@ -102,35 +102,64 @@ def _count_cycles(successor: np.ndarray, vertex_of: np.ndarray, n_vertices: int)
     return fans
 
 
+@njit(cache=True)
+def _reverse_edges(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Return, per directed edge ``3f+i`` (corner i to corner i+1 of face f), its reverse edge.
+
+    Returns an empty array unless every directed edge occurs once and its
+    reverse occurs too (then each undirected edge is in two faces, once each
+    way). The edges are grouped by tail with a counting sort, and each edge's
+    reverse is looked up among the few edges leaving its head: no global sort.
+    """
+    m = faces.shape[0]
+    starts = np.zeros(n_vertices + 1, dtype=np.int64)
+    for f in range(m):
+        for corner in range(3):
+            starts[faces[f, corner] + 1] += 1
+    for v in range(n_vertices):
+        starts[v + 1] += starts[v]
+    filled = starts[:-1].copy()
+    leaving = np.empty(3 * m, dtype=np.int64)  # edge ids grouped by tail vertex
+    leaving_head = np.empty(3 * m, dtype=np.int64)  # and their heads, side by side
+    for f in range(m):
+        for corner in range(3):
+            tail = faces[f, corner]
+            leaving[filled[tail]] = 3 * f + corner
+            leaving_head[filled[tail]] = faces[f, (corner + 1) % 3]
+            filled[tail] += 1
+    reverse = np.empty(3 * m, dtype=np.int64)
+    for tail in range(n_vertices):
+        for position in range(starts[tail], starts[tail + 1]):
+            head = leaving_head[position]
+            same = 0
+            for other in range(starts[tail], starts[tail + 1]):
+                if leaving_head[other] == head:
+                    same += 1
+            found = 0
+            for other in range(starts[head], starts[head + 1]):
+                if leaving_head[other] == tail:
+                    found += 1
+                    reverse[leaving[position]] = leaving[other]
+            if same != 1 or found != 1:
+                return np.empty(0, dtype=np.int64)
+    return reverse
+
+
 def _fans_of_oriented_manifold(faces: np.ndarray, n_vertices: int) -> np.ndarray | None:
     """Return the fans per vertex when every edge is in two faces, once each way; else None.
 
     On such a mesh the corners round a vertex form cycles: from the corner of
     ``v`` whose face leaves ``v`` towards ``b``, the next corner is ``v``'s in
     the face that holds the directed edge ``(b, v)``. Each cycle is one fan.
-    The same two sorts serve the edge check and the cycles.
     """
-    tails = faces.reshape(-1)  # directed edge 3f+i goes from corner i to corner i+1 of face f
-    heads = faces[:, [1, 2, 0]].reshape(-1)
-    stride = np.int64(n_vertices)
-    keys = tails * stride + heads
-    reverse = heads * stride + tails
-    by_key = np.argsort(keys)
-    by_reverse = np.argsort(reverse)
-    sorted_keys = keys[by_key]
-    # No directed edge twice, and the directed edges are exactly their own
-    # reverses: then each undirected edge is in two faces, once each way.
-    if np.any(sorted_keys[1:] == sorted_keys[:-1]) or not np.array_equal(
-        sorted_keys, reverse[by_reverse]
-    ):
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    partner = _reverse_edges(faces, int(n_vertices))
+    if len(partner) == 0:
         return None
-    # partner[e] is the edge that runs back along edge e.
-    partner = np.empty_like(by_key)
-    partner[by_reverse] = by_key
     # Corner 3f+i (vertex v, the tail of edge 3f+i towards b): its successor
     # is v's corner in the face of edge (b, v), the corner after that edge's tail.
     successor = (partner // 3) * 3 + (partner % 3 + 1) % 3
-    return _count_cycles(successor, tails, n_vertices)
+    return _count_cycles(successor, faces.reshape(-1), n_vertices)
 
 
 def fans_per_vertex(faces: np.ndarray, n_vertices: int) -> np.ndarray:
