@@ -49,9 +49,9 @@ _BLOCK = 65536
 #: more than one thread; ``None`` (the default) keeps every mesh on the serial
 #: kernels. Measured on the shared 2-core development machine (load 5–7), the
 #: parallel path was slower at every size, and libgomp's spinning threads slowed
-#: the serial calls after it (docs/methods.md, "Implementation and speed"). On
-#: idle cores set it, e.g. ``geometry.PARALLEL_MIN_FACES = 200_000``; below
-#: ~100k faces the thread hand-off outweighs the work.
+#: the serial calls after it (docs/methods.md, "Implementation and speed"). With
+#: idle cores, set it, e.g. ``geometry.PARALLEL_MIN_FACES = 200_000`` (a value
+#: not tuned here: this machine had no idle cores to measure on).
 PARALLEL_MIN_FACES: int | None = None
 
 # at most this many per-chunk vertex accumulators (extra memory grows with the count)
