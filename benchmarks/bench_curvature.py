@@ -262,7 +262,9 @@ def bench_size(n_faces: int, args: argparse.Namespace) -> None:
     reference = None
     headline = None
     threads = numba.get_num_threads()
-    parallel_name = f"parallel, {threads} thr"
+    parallel_name = (
+        f"parallel, {threads} thr" if m >= args.parallel_min_faces else "serial (< threshold)"
+    )
     try:
         poly = vtk_polydata(v, f)
         reference = median_time(lambda: vtk_mean_gaussian(poly), args.runs)

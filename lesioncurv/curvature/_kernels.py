@@ -827,3 +827,23 @@ def add_dihedral_sums_parallel(V, F, degen, beta, lo, hi, parts):
     for c in prange(chunks):
         a, b = _chunk_bounds(hi - lo, chunks, c)
         _dihedral_sums_range(V, F, degen, beta, lo + a, lo + b, lo, parts[c])
+
+
+# no fastmath: the same roundings as numpy's ``H * H - G`` (no FMA) and ``np.maximum``
+@njit(cache=True, error_model="numpy")
+def principal_from_mean_gaussian(H, G):
+    """``(k1, k2) = H ± sqrt(max(H² − G, 0))`` (Eq. 20) in one pass, bit-identical to
+    :func:`lesioncurv.curvature.derived.principal_curvatures` (which takes six numpy
+    passes and as many temporaries); NaN propagates as in ``np.maximum``."""
+    n = H.shape[0]
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    for p in range(n):
+        h = H[p]
+        d = h * h - G[p]
+        if not (d >= 0.0 or d != d):  # np.maximum(d, 0.0): d unless d < 0.0
+            d = 0.0
+        root = math.sqrt(d)
+        k1[p] = h + root
+        k2[p] = h - root
+    return k1, k2

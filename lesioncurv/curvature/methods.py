@@ -304,7 +304,7 @@ def curvatures(
     if "triangular" in wanted:
         H = _divide(q["H_num"], q["w_sum"])
         G = _divide(q["G_num"], q["w_sum"])
-        k1, k2 = principal_curvatures(H, G)
+        k1, k2 = _k.principal_from_mean_gaussian(H, G)
         out.update(H_triangular=H, G_triangular=G, k1_triangular=k1, k2_triangular=k2)
     if "direction" in wanted:
         out["principal_direction"] = _vertex_directions(geom, q)
@@ -323,7 +323,7 @@ def curvatures(
         else:  # Eqs. 18-19
             # a vertex none of whose corners is usable (n_p ⟂ every N_t) gets 0, not NaN
             H = np.where(q["b_den"] > 0, _divide(q["b_num"], q["b_den"]), 0.0)
-        k1, k2 = principal_curvatures(H, out["G_vertex"])
+        k1, k2 = _k.principal_from_mean_gaussian(H, out["G_vertex"])
         out[f"H_{name}"] = H
         out[f"k1_{name}"] = k1
         out[f"k2_{name}"] = k2
