@@ -27,6 +27,7 @@ from lesioncurv.descriptors import (
     SpectrumBins,
 )
 from lesioncurv.errors import ConfigError
+from lesioncurv.surface import DEFAULT_SURFACE_MODE, SURFACE_MODES
 
 __all__ = [
     "CURVATURE_METHODS",
@@ -56,7 +57,7 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "components": "merge",
     # One entry per surface the row describes; more than one gives multi-scale
     # rows whose descriptor columns are prefixed by each surface's name.
-    "surfaces": [{"name": "raw", "mode": "raw"}],
+    "surfaces": [{"name": DEFAULT_SURFACE_MODE, "mode": DEFAULT_SURFACE_MODE}],
     "normals": "tip",
     "weighting": "paper",
     "normal_iterations": 1,
@@ -149,8 +150,6 @@ def _check_percentiles(value: Any, where: str) -> list[float]:
 
 
 def _check_surfaces(value: Any, where: str) -> list[dict[str, Any]]:
-    from lesioncurv.surface import SURFACE_MODES
-
     if isinstance(value, str | Mapping):
         value = [value]
     if not isinstance(value, list | tuple) or not value:

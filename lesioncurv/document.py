@@ -31,6 +31,7 @@ from lesioncurv.descriptors.per_lesion import (
 )
 from lesioncurv.descriptors.statistics import DEFAULT_PERCENTILES
 from lesioncurv.rows import IDENTITY_COLUMNS, SHAPE_PREFIX, TIMING_COLUMNS, describe_row_columns
+from lesioncurv.surface import DEFAULT_SURFACE_MODE
 
 __all__ = ["default_column_names", "features_markdown", "main"]
 
@@ -59,6 +60,7 @@ def _table(rows: Sequence[tuple[str, str, str]]) -> list[str]:
 def features_markdown() -> str:
     """Return the text of ``docs/features.md`` for the default configuration."""
     columns = describe_row_columns()
+    default_surface = DEFAULT_SURFACE_MODE
     identity = set(IDENTITY_COLUMNS) | set(TIMING_COLUMNS)
     identity_columns = [c for c in columns if c.name in identity]
     shape_columns = [c for c in columns if c.name.startswith(SHAPE_PREFIX)]
@@ -77,8 +79,8 @@ def features_markdown() -> str:
         f"identity and timing columns, {len(shape_columns)} IBSI shape features (`shape_*`,",
         "always from the `raw` surface, IBSI's mesh recipe) and",
         f"{len(curvature_columns)} columns per configured surface, prefixed by the",
-        "surface's name (`raw_` by default; a multi-scale configuration repeats them",
-        "under each surface's name).",
+        f"surface's name (`{default_surface}_` by default; a multi-scale configuration",
+        "repeats them under each surface's name).",
         "Column names depend only on the configuration (surfaces, methods, percentiles,",
         "spectrum bins), never on the data; `lesioncurv.row_columns(config)` lists them for",
         "any configuration, and `tests/data/expected_row_columns.txt` pins the default list.",
@@ -156,7 +158,7 @@ def features_markdown() -> str:
     out += _table([(c.name, c.unit, c.meaning) for c in identity_columns])
     out += ["", "## Shape features (IBSI)", ""]
     out += _table([(c.name, c.unit, c.meaning) for c in shape_columns])
-    out += ["", "## Curvature descriptors of the `raw` surface", ""]
+    out += ["", f"## Curvature descriptors of the default `{default_surface}` surface", ""]
     out += _table([(c.name, c.unit, c.meaning) for c in curvature_columns])
     out.append("")
     return "\n".join(out)

@@ -96,7 +96,7 @@ def describe_row_columns(config: Mapping[str, Any] | str | Path | None = None) -
     Identity columns, then ``elapsed_s``, then the IBSI shape features
     (``shape_*``, always from the ``raw`` surface, IBSI's recipe), then for
     every configured surface its mesh counts and curvature descriptors, each
-    prefixed by the surface's name (``raw_triangular_H_mean``, ...).
+    prefixed by the surface's name (``sdf_gauss_detail_triangular_H_mean``, ...).
     """
     config = load_config(config)
     columns = [*_IDENTITY, *_TIMING]

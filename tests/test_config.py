@@ -13,7 +13,8 @@ from lesioncurv.errors import ConfigError
 def test_defaults_are_complete_and_valid():
     config = load_config()
     assert set(config) == set(DEFAULT_CONFIG)
-    assert config["surfaces"] == [{"name": "raw", "mode": "raw", "options": {}}]
+    mode = "sdf_gauss_detail"  # chosen by the accuracy benchmark and the classification study
+    assert config["surfaces"] == [{"name": mode, "mode": mode, "options": {}}]
     assert config["normals"] == "tip" and config["weighting"] == "paper"
 
 

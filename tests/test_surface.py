@@ -99,7 +99,9 @@ def test_pyradiomics_masks_are_closed_and_match_where_pyradiomics_is_closed(case
 
 @pytest.mark.parametrize("connectivity", [1, 2, 3])
 def test_prostate_chains_are_manifold_for_every_connectivity(connectivity):
-    for surface in surface_from_mask(CASES["prostate_phantom"], connectivity=connectivity):
+    for surface in surface_from_mask(
+        CASES["prostate_phantom"], connectivity=connectivity, mode="raw"
+    ):
         _assert_closed_outward(surface)
         assert surface.touches_border
 
@@ -117,19 +119,19 @@ def test_connectivity_decides_whether_edge_neighbours_are_joined():
     labels = np.zeros((4, 4, 3), np.uint8)
     labels[1, 1, 1] = labels[2, 2, 1] = 1  # share one edge
     mask = read_mask(labels, spacing=(1, 1, 1))
-    joined = surface_from_mask(mask, connectivity=2)[0]
-    apart = surface_from_mask(mask, connectivity=1)[0]
+    joined = surface_from_mask(mask, connectivity=2, mode="raw")[0]
+    apart = surface_from_mask(mask, connectivity=1, mode="raw")[0]
     # Two separate octahedra of volume 1/6 each, or one tube that is larger.
     assert signed_volume(apart.vertices, apart.faces) == pytest.approx(2 / 6)
     assert signed_volume(joined.vertices, joined.faces) > 2 / 6 + 0.01
-    assert len(surface_from_mask(mask, components="split", connectivity=1)) == 2
-    assert len(surface_from_mask(mask, components="split", connectivity=2)) == 1
+    assert len(surface_from_mask(mask, components="split", connectivity=1, mode="raw")) == 2
+    assert len(surface_from_mask(mask, components="split", connectivity=2, mode="raw")) == 1
 
 
 def test_single_voxel_lesion_is_an_octahedron():
     labels = np.zeros((3, 3, 3), np.uint8)
     labels[1, 1, 1] = 1
-    (surface,) = surface_from_mask(read_mask(labels, spacing=(0.5, 0.5, 3.0)))
+    (surface,) = surface_from_mask(read_mask(labels, spacing=(0.5, 0.5, 3.0)), mode="raw")
     _assert_closed_outward(surface)
     assert len(surface.faces) == 8
     assert signed_volume(surface.vertices, surface.faces) == pytest.approx(0.75 / 6)
@@ -138,11 +140,13 @@ def test_single_voxel_lesion_is_an_octahedron():
 def test_lesion_touching_border_is_closed():
     labels = np.zeros((6, 6, 6), np.uint8)
     labels[:3, :, 4:] = 1  # touches five faces of the grid
-    (surface,) = surface_from_mask(read_mask(labels, spacing=(1, 1, 1)))
+    (surface,) = surface_from_mask(read_mask(labels, spacing=(1, 1, 1)), mode="raw")
     _assert_closed_outward(surface)
     assert surface.touches_border
     assert (
-        surface_from_mask(read_mask(np.pad(labels, 2), spacing=(1, 1, 1)))[0].touches_border
+        surface_from_mask(read_mask(np.pad(labels, 2), spacing=(1, 1, 1)), mode="raw")[
+            0
+        ].touches_border
         is False
     )
 
@@ -153,12 +157,12 @@ def test_split_orders_components_largest_first_and_merge_keeps_one_surface():
     labels[5:10, 2:6, 2:6] = 2
     labels[10, 7, 7] = 3
     mask = read_mask(labels, spacing=(1, 1, 1))
-    split = surface_from_mask(mask, label=2, components="split")
+    split = surface_from_mask(mask, label=2, components="split", mode="raw")
     assert [s.component for s in split] == [1, 2]
     assert [s.voxel_count for s in split] == [80, 8]
-    merged = surface_from_mask(mask, label=2)
+    merged = surface_from_mask(mask, label=2, mode="raw")
     assert len(merged) == 1 and merged[0].component == 0 and merged[0].voxel_count == 88
-    assert [s.label for s in surface_from_mask(mask)] == [2, 3]
+    assert [s.label for s in surface_from_mask(mask, mode="raw")] == [2, 3]
     assert sum(signed_volume(s.vertices, s.faces) for s in split) == pytest.approx(
         signed_volume(merged[0].vertices, merged[0].faces)
     )
@@ -168,7 +172,7 @@ def test_cavity_faces_point_into_the_cavity():
     labels = np.zeros((9, 9, 9), np.uint8)
     labels[1:8, 1:8, 1:8] = 1
     labels[3:6, 3:6, 3:6] = 0
-    (surface,) = surface_from_mask(read_mask(labels, spacing=(1, 1, 1)))
+    (surface,) = surface_from_mask(read_mask(labels, spacing=(1, 1, 1)), mode="raw")
     _assert_closed_outward(surface)
     centroid = surface.vertices[surface.faces].mean(axis=1)
     a, b, c = (surface.vertices[surface.faces[:, n]] for n in range(3))
@@ -183,7 +187,7 @@ def test_cavity_faces_point_into_the_cavity():
 
 def test_region_and_affine_describe_the_lesion_voxels():
     mask = read_mask(CASES["prostate_phantom"])
-    for surface in surface_from_mask(mask):
+    for surface in surface_from_mask(mask, mode="raw"):
         centres = surface.voxel_centres()
         expected = mask.index_to_world(np.argwhere(mask.labels == surface.label))
         assert len(centres) == len(expected)
@@ -288,10 +292,12 @@ def test_random_masks_give_closed_outward_manifolds(labels, spacing, connectivit
     mask = Mask(labels=labels, affine=np.diag([*spacing, 1.0]))
     if not labels.any():
         with pytest.raises(LabelError):
-            surface_from_mask(mask)
+            surface_from_mask(mask, mode="raw")
         return
     for components in ("merge", "split"):
-        surfaces = surface_from_mask(mask, components=components, connectivity=connectivity)
+        surfaces = surface_from_mask(
+            mask, components=components, connectivity=connectivity, mode="raw"
+        )
         for surface in surfaces:
             _assert_closed_outward(surface)
         counted = sum(s.voxel_count for s in surfaces)
@@ -306,7 +312,7 @@ def test_large_volume_is_meshed_on_the_lesion_box_only():
     ) < 38**2
     mask = read_mask(labels, spacing=(0.7, 0.7, 1.0))
     tracemalloc.start()
-    (surface,) = surface_from_mask(mask)
+    (surface,) = surface_from_mask(mask, mode="raw")
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     _assert_closed_outward(surface)
@@ -321,7 +327,7 @@ def test_reflected_large_volume_is_not_copied():
     affine = np.diag([0.7, -0.7, 2.0, 1.0])
     mask = read_mask(labels, affine=affine)
     tracemalloc.start()
-    (surface,) = surface_from_mask(mask, label=5)
+    (surface,) = surface_from_mask(mask, label=5, mode="raw")
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     _assert_closed_outward(surface)

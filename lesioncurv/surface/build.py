@@ -170,8 +170,9 @@ def surface_from_mask(
         "split": one surface per connected component of each label, largest
         first (``Surface.component`` = 1, 2, ...).
     mode : str
-        Surface mode, a key of :data:`SURFACE_MODES` (``"raw"`` is the paper's
-        marching cubes at 0.5 of the binary mask).
+        Surface mode, a key of :data:`SURFACE_MODES`. Default
+        :data:`DEFAULT_SURFACE_MODE` (``"sdf_gauss_detail"``); ``"raw"`` is the
+        paper's marching cubes at 0.5 of the binary mask (IBSI's recipe).
     connectivity : {1, 2, 3}
         Voxel connectivity: 1 = faces (6 neighbours), 2 = faces and edges (18),
         3 = faces, edges and corners (26). It decides which voxels form one

@@ -482,7 +482,11 @@ SURFACE_MODES: dict[str, SurfaceMode] = {
     ),
 }
 
-DEFAULT_SURFACE_MODE = "raw"
+#: The mode used when none is asked for, chosen on the anisotropic-phantom
+#: accuracy benchmark together with the classification study
+#: (docs/surfaces.md, "The default"; docs/classification.md): it beats the
+#: accuracy bounds and, unlike ``sdf_gauss``, keeps spicules.
+DEFAULT_SURFACE_MODE = "sdf_gauss_detail"
 
 
 def run_mode(
