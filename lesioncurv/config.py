@@ -59,7 +59,9 @@ DEFAULT_CONFIG: dict[str, Any] = {
     # rows whose descriptor columns are prefixed by each surface's name.
     "surfaces": [{"name": DEFAULT_SURFACE_MODE, "mode": DEFAULT_SURFACE_MODE}],
     "normals": "tip",
-    "weighting": "paper",
+    # "area" (φ'·A_t) wins the anisotropic-phantom benchmark and the irregular-mesh
+    # torus experiment, and classifies as well as "paper" (docs/surfaces.md, "The default").
+    "weighting": "area",
     "normal_iterations": 1,
     "methods": list(CURVATURE_METHODS),
     "percentiles": [5, 25, 50, 75, 95],

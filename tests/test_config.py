@@ -15,7 +15,7 @@ def test_defaults_are_complete_and_valid():
     assert set(config) == set(DEFAULT_CONFIG)
     mode = "sdf_gauss_detail"  # chosen by the accuracy benchmark and the classification study
     assert config["surfaces"] == [{"name": mode, "mode": mode, "options": {}}]
-    assert config["normals"] == "tip" and config["weighting"] == "paper"
+    assert config["normals"] == "tip" and config["weighting"] == "area"
 
 
 def test_yaml_round_trip(tmp_path):
