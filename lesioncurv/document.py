@@ -16,8 +16,10 @@ the public table.
 from __future__ import annotations
 
 import argparse
+import csv
+import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from lesioncurv.descriptors.classes import DEFAULT_FLAT_TOLERANCE, SHAPE_INDEX_CLASSES
@@ -49,10 +51,39 @@ def _escape(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def _table(rows: Sequence[tuple[str, str, str]]) -> list[str]:
-    lines = ["| column | unit | meaning |", "|---|---|---|"]
+ICC_PATH = _REPOSITORY / "docs" / "icc.csv"
+#: Radiomics studies commonly keep descriptors whose ICC reaches this.
+ICC_THRESHOLD = 0.9
+
+
+def read_icc(path: Path = ICC_PATH) -> dict[str, float]:
+    """Return ``{column: ICC(3,1)}`` from the reproducibility study's CSV (empty if absent)."""
+    if not path.exists():
+        return {}
+    with path.open(encoding="utf-8", newline="") as handle:
+        return {row["column"]: float(row["icc"]) for row in csv.DictReader(handle)}
+
+
+def _icc_cell(name: str, icc: Mapping[str, float]) -> str:
+    value = icc.get(name)
+    if value is None or math.isnan(value):
+        return "—"
+    return f"**{value:.2f}** ✓" if value >= ICC_THRESHOLD else f"{value:.2f}"
+
+
+def _table(
+    rows: Sequence[tuple[str, str, str]], icc: Mapping[str, float] | None = None
+) -> list[str]:
+    if icc is None:
+        lines = ["| column | unit | meaning |", "|---|---|---|"]
+        lines += [
+            f"| `{name}` | {_escape(unit)} | {_escape(meaning)} |" for name, unit, meaning in rows
+        ]
+        return lines
+    lines = ["| column | unit | meaning | ICC(3,1) |", "|---|---|---|---|"]
     lines += [
-        f"| `{name}` | {_escape(unit)} | {_escape(meaning)} |" for name, unit, meaning in rows
+        f"| `{name}` | {_escape(unit)} | {_escape(meaning)} | {_icc_cell(name, icc)} |"
+        for name, unit, meaning in rows
     ]
     return lines
 
@@ -61,6 +92,8 @@ def features_markdown() -> str:
     """Return the text of ``docs/features.md`` for the default configuration."""
     columns = describe_row_columns()
     default_surface = DEFAULT_SURFACE_MODE
+    icc = read_icc()
+    marked = [c.name for c in columns if icc.get(c.name, 0.0) >= ICC_THRESHOLD]
     identity = set(IDENTITY_COLUMNS) | set(TIMING_COLUMNS)
     identity_columns = [c for c in columns if c.name in identity]
     shape_columns = [c for c in columns if c.name.startswith(SHAPE_PREFIX)]
@@ -84,6 +117,18 @@ def features_markdown() -> str:
         "Column names depend only on the configuration (surfaces, methods, percentiles,",
         "spectrum bins), never on the data; `lesioncurv.row_columns(config)` lists them for",
         "any configuration, and `tests/data/expected_row_columns.txt` pins the default list.",
+        "",
+        "## Reproducibility (ICC)",
+        "",
+        "The ICC(3,1) column gives each descriptor's intraclass correlation across",
+        "samplings of the same analytic lesions (1 mm isotropic, 0.5×0.5×3 mm and",
+        "0.8×0.8×5 mm, three poses each; 9 lesions), from `docs/icc.csv`, written by",
+        "`python benchmarks/reproducibility_icc.py` (see `docs/reproducibility.md`).",
+        f"Descriptors with ICC ≥ {ICC_THRESHOLD:g} — the usual radiomics selection",
+        f"threshold — are marked ✓: {len(marked)} of the default row's",
+        f"{len(shape_columns) + len(curvature_columns)} shape and curvature columns.",
+        "— means not measured or undefined (a constant column). The study ran with",
+        "`weighting: paper` (the default before the switch to `area`).",
         "",
         "## Conventions",
         "",
@@ -157,9 +202,9 @@ def features_markdown() -> str:
     out += ["", "## Identity, provenance and timing", ""]
     out += _table([(c.name, c.unit, c.meaning) for c in identity_columns])
     out += ["", "## Shape features (IBSI)", ""]
-    out += _table([(c.name, c.unit, c.meaning) for c in shape_columns])
+    out += _table([(c.name, c.unit, c.meaning) for c in shape_columns], icc)
     out += ["", f"## Curvature descriptors of the default `{default_surface}` surface", ""]
-    out += _table([(c.name, c.unit, c.meaning) for c in curvature_columns])
+    out += _table([(c.name, c.unit, c.meaning) for c in curvature_columns], icc)
     out.append("")
     return "\n".join(out)
 
