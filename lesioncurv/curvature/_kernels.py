@@ -14,9 +14,11 @@ over all faces. The ``*_parallel`` kernel (``parallel=True``) splits the faces
 into ``chunks`` contiguous ranges, runs them under ``prange`` with one private
 accumulator per chunk (a scatter into a shared array would race) and sums the
 chunks per vertex afterwards. A vertex whose faces all lie in one chunk gets
-bit-identical sums; one whose faces straddle a chunk boundary differs by the
-reassociation of one addition (≈ 1 ulp). Per-face outputs are written by their
-own face only, so they are identical. All kernels are ``cache=True``.
+bit-identical sums; for the others the sum is reassociated (≈ 1 ulp per sum,
+amplified where a result cancels, e.g. the angle deficit; docs/methods.md).
+Per-face outputs are written by their own face only. All kernels are
+``cache=True``; the parallel ones are used only when
+``geometry.PARALLEL_MIN_FACES`` is set (opt-in).
 """
 
 from __future__ import annotations

@@ -282,9 +282,10 @@ def curvatures(
     environment variable ``NUMBA_NUM_THREADS=1`` — a batch runner with one
     case per worker process should. The parallel kernels sum each vertex's
     face contributions per chunk and then over chunks, so values differ from
-    the serial ones by summation order only (≈ 1e-16 relative; more in
-    quantities that cancel, such as the angle deficit). See
-    ``docs/methods.md``, "Implementation and speed".
+    the serial ones by summation order only: ≈ 1e-16 of the field's scale for
+    sums, up to ≈ 1e-10 where a result cancels (the angle deficit ``G_vertex``
+    and the k1, k2 paired with it). The serial default is bit-reproducible.
+    See ``docs/methods.md``, "Implementation and speed".
     """
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
