@@ -59,7 +59,7 @@ def dampening(
     definition) and ``LB value``, ``vertex kappa_G value`` (1/length).
     ``normals`` is the vertex-normal rule (package default ``"tip"``).
     """
-    c = curvatures(vertices, faces, normals=normals)
+    c = curvatures(vertices, faces, normals=normals, weighting="paper")
     lb = float(c["H_laplace_beltrami"][point])
     kv = float(kappa_gaussian(c["G_vertex"][point]))
 

@@ -46,7 +46,7 @@ MEAN_METHODS: tuple[tuple[str, str], ...] = (
 
 def mean_curvatures(vertices: np.ndarray, faces: np.ndarray) -> dict[str, np.ndarray]:
     """Return every :data:`MEAN_METHODS` field (H, 1/length) and ``vertex_area``, ``G_*``."""
-    fields = dict(curvatures(vertices, faces))
+    fields = dict(curvatures(vertices, faces, weighting="paper"))
     area = curvatures(vertices, faces, weighting="area", methods=["triangular"])
     fields["H_triangular_area"] = area["H_triangular"]
     return fields

@@ -222,7 +222,7 @@ def curvatures(
     faces: object,
     *,
     normals: str = "tip",
-    weighting: str = "paper",
+    weighting: str = "area",
     normal_iterations: int = 1,
     methods: Collection[str] | None = None,
 ) -> dict[str, np.ndarray]:
@@ -237,11 +237,13 @@ def curvatures(
         out of the object).
     normals : {"tip", "angle", "area", "max"}
         Vertex normal rule (paper Sec. 2.5; see :func:`mesh_geometry`).
-    weighting : {"paper", "area"}
-        Transfer weights of per-face curvatures: ``φ'_tp`` (Eq. 10) or
-        ``φ'_tp·A_t`` (SPEC "Weighting variants"). Applies to the triangular
-        H and G and the barycentric mean; normals and principal directions
-        always use ``φ'_tp``.
+    weighting : {"area", "paper"}
+        Transfer weights of per-face curvatures: ``φ'_tp`` (``"paper"``,
+        Eq. 10 exactly) or ``φ'_tp·A_t`` (``"area"``, SPEC "Weighting
+        variants"; the default, chosen on the anisotropic-phantom benchmark,
+        docs/surfaces.md "The default"). Applies to the triangular H and G and
+        the barycentric mean; normals and principal directions always use
+        ``φ'_tp``.
     normal_iterations : int
         Refinements of the ``"tip"`` normal (SPEC circularity rule).
     methods : collection of str, optional
