@@ -259,6 +259,7 @@ sys.path[:0] = {paths!r}
 import bench_batch
 from lesioncurv.batch import Case, run_batch
 from lesioncurv.rows import row_columns
+from lesioncurv.surface import DEFAULT_SURFACE_MODE
 started = time.perf_counter()
 summary = run_batch([Case("organ", {mask!r})], {output!r}, jobs=1, progress=False, resume=False,
                     case_function=bench_batch.extract_with_peak_rss,
@@ -268,7 +269,8 @@ with open({output!r}, newline="") as handle:
     row = next(csv.DictReader(handle))
 print(json.dumps({{"ok": summary.ok, "seconds": seconds, "case_seconds": float(row["elapsed_s"]),
                   "worker_kib": int(row[bench_batch.PEAK_COLUMN]),
-                  "driver_kib": bench_batch.peak_rss_kib(), "faces": row.get("raw_n_faces")}}))
+                  "driver_kib": bench_batch.peak_rss_kib(),
+                  "faces": row.get(DEFAULT_SURFACE_MODE + "_n_faces")}}))
 """
 
 
