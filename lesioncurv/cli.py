@@ -262,9 +262,9 @@ def _batch(args: argparse.Namespace) -> int:
 
 def _mesh(args: argparse.Namespace) -> int:
     from lesioncurv.config import load_config
-    from lesioncurv.curvature import curvatures
     from lesioncurv.export import write_mesh
     from lesioncurv.read import read_mask
+    from lesioncurv.rows import configured_curvatures
     from lesioncurv.surface import surface_from_mask
 
     config = load_config(args.config)
@@ -286,13 +286,7 @@ def _mesh(args: argparse.Namespace) -> int:
             f"{args.mask}: choose one lesion with --label/--component (found {found})"
         )
     surface = surfaces[0]
-    fields = curvatures(
-        surface.vertices,
-        surface.faces,
-        normals=config["normals"],
-        weighting=config["weighting"],
-        normal_iterations=config["normal_iterations"],
-    )
+    fields = configured_curvatures(surface, config)
     write_mesh(args.output, surface.vertices, surface.faces, point_data=fields)
     print(
         f"lesioncurv: label {surface.label}: {len(surface.vertices)} vertices, "

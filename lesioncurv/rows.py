@@ -33,6 +33,8 @@ from lesioncurv.surface import Surface, surface_from_mask
 __all__ = [
     "IDENTITY_COLUMNS",
     "TIMING_COLUMNS",
+    "configured_curvatures",
+    "configured_surfaces",
     "describe_row_columns",
     "extract",
     "row_columns",
@@ -130,19 +132,34 @@ def _lesion_key(surface: Surface) -> tuple[int, int]:
     return (surface.label, surface.component)
 
 
-def _surfaces(
+def configured_surfaces(
     mask: Mask,
     labels: list[int] | None,
     config: Mapping[str, Any],
     mode: str,
     options: Mapping[str, Any],
 ) -> list[Surface]:
+    """Return the surfaces of ``labels`` (None: every label) with a configuration's components."""
     found: list[Surface] = []
     for label in labels if labels is not None else [None]:
         found += surface_from_mask(
             mask, label=label, components=config["components"], mode=mode, options=options
         )
     return found
+
+
+def configured_curvatures(
+    surface: Surface, config: Mapping[str, Any], *, methods: list[str] | None = None
+) -> dict[str, np.ndarray]:
+    """Return :func:`~lesioncurv.curvatures` of a surface with a configuration's options."""
+    return curvatures(
+        surface.vertices,
+        surface.faces,
+        normals=config["normals"],
+        weighting=config["weighting"],
+        normal_iterations=config["normal_iterations"],
+        methods=methods,
+    )
 
 
 def _lesion_row(
@@ -193,14 +210,7 @@ def _lesion_row(
                 row[column.name] = float("nan")
             warnings.append(f"{name}: the surface mode gave no surface for this lesion")
             continue
-        fields = curvatures(
-            surface.vertices,
-            surface.faces,
-            normals=config["normals"],
-            weighting=config["weighting"],
-            normal_iterations=config["normal_iterations"],
-            methods=engine_methods,
-        )
+        fields = configured_curvatures(surface, config, methods=engine_methods)
         row[f"{name}_n_faces"] = len(surface.faces)
         row[f"{name}_mesh_volume"] = mesh_volume(surface.vertices, surface.faces)
         row[f"{name}_surface_area"] = mesh_surface_area(surface.vertices, surface.faces)
@@ -267,13 +277,13 @@ def extract(
     if labels is None:
         labels = config["labels"]
 
-    raw_surfaces = _surfaces(mask, labels, config, SHAPE_MODE, {})
+    raw_surfaces = configured_surfaces(mask, labels, config, SHAPE_MODE, {})
     scale_surfaces: list[tuple[str, dict[tuple[int, int], Surface]]] = []
     for scale in config["surfaces"]:
         if scale["mode"] == SHAPE_MODE and not scale["options"]:
             found = raw_surfaces
         else:
-            found = _surfaces(mask, labels, config, scale["mode"], scale["options"])
+            found = configured_surfaces(mask, labels, config, scale["mode"], scale["options"])
         scale_surfaces.append((scale["name"], {_lesion_key(s): s for s in found}))
 
     columns = row_columns(config)

@@ -16,12 +16,12 @@ from typing import Any
 import numpy as np
 
 from lesioncurv.config import load_config
-from lesioncurv.curvature import curvatures, kappa_gaussian, shape_index
+from lesioncurv.curvature import kappa_gaussian, shape_index
 from lesioncurv.errors import LabelError
 from lesioncurv.read import Mask, read_mask
 from lesioncurv.report.render import VIEWS, draw_mesh
-from lesioncurv.rows import extract
-from lesioncurv.surface import Surface, surface_from_mask
+from lesioncurv.rows import configured_curvatures, configured_surfaces, extract
+from lesioncurv.surface import Surface
 
 __all__ = [
     "GAUSSIAN_FIELDS",
@@ -96,17 +96,11 @@ def lesion_report_data(
     mask = mask if isinstance(mask, Mask) else read_mask(mask)
     rows = extract(mask, label=label, config=config)
     scale = config["surfaces"][0]
-    labels: list[int | None] = [label] if label is not None else (config["labels"] or [None])
-    surfaces: dict[tuple[int, int], Surface] = {}
-    for wanted in labels:
-        for surface in surface_from_mask(
-            mask,
-            label=wanted,
-            components=config["components"],
-            mode=scale["mode"],
-            options=scale["options"],
-        ):
-            surfaces[(surface.label, surface.component)] = surface
+    labels = [label] if label is not None else config["labels"]
+    surfaces: dict[tuple[int, int], Surface] = {
+        (surface.label, surface.component): surface
+        for surface in configured_surfaces(mask, labels, config, scale["mode"], scale["options"])
+    }
     drawable = [row for row in rows if (row["label"], row["component"]) in surfaces]
     if not drawable:
         raise LabelError(
@@ -114,13 +108,7 @@ def lesion_report_data(
         )
     row = max(drawable, key=lambda r: float(r["shape_mesh_volume"]))
     surface = surfaces[(row["label"], row["component"])]
-    fields = curvatures(
-        surface.vertices,
-        surface.faces,
-        normals=config["normals"],
-        weighting=config["weighting"],
-        normal_iterations=config["normal_iterations"],
-    )
+    fields = configured_curvatures(surface, config)
     return LesionReportData(
         row=row, rows=rows, surface=surface, surface_name=scale["name"], fields=fields
     )
