@@ -245,10 +245,11 @@ def _run_cases(cases: Any, args: argparse.Namespace, *, scheduler: str | None = 
 
 
 def _extract(args: argparse.Namespace) -> int:
-    from lesioncurv.batch import Case
+    from lesioncurv.batch import Case, derive_case_id
 
+    # The same ids a cases CSV listing these masks would give, so resuming works alike.
     cases = [
-        Case(case_id=f"{number}_{Path(mask).name}", mask=str(mask), label=args.label)
+        Case(case_id=derive_case_id(number, mask), mask=str(mask), label=args.label)
         for number, mask in enumerate(args.masks, start=1)
     ]
     return _run_cases(cases, args)

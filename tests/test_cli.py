@@ -33,49 +33,25 @@ def test_help_for_every_command(command, capsys):
     assert "usage: lesioncurv" in capsys.readouterr().out
 
 
-def test_extract_exit_zero_when_all_ok(tmp_path):
+def _extract(tmp_path: Path, *masks: Path) -> tuple[int, pd.DataFrame]:
     output = tmp_path / "f.csv"
     config = _fast_config(tmp_path)
-    code = main(
-        [
-            "extract",
-            str(IBSI_MASK),
-            str(BREAST),
-            "-o",
-            str(output),
-            "--config",
-            str(config),
-            "-q",
-            "--jobs",
-            "1",
-        ]
-    )
+    arguments = ["extract", *map(str, masks), "-o", str(output), "--config", str(config)]
+    code = main([*arguments, "-q", "--jobs", "1"])
+    return code, pd.read_csv(output)
+
+
+def test_extract_exit_zero_when_all_ok(tmp_path):
+    code, table = _extract(tmp_path, IBSI_MASK, BREAST)
     assert code == 0
-    table = pd.read_csv(output)
     assert list(table["status"]) == ["ok", "ok"]
+    assert list(table["case_id"]) == ["1_mask", "2_breast1_label"]
     assert table["shape_mesh_volume"].gt(0).all()
 
 
 def test_extract_exit_one_and_error_row_when_a_case_fails(tmp_path, capsys):
-    output = tmp_path / "f.csv"
-    config = _fast_config(tmp_path)
-    missing = tmp_path / "missing.nii.gz"
-    code = main(
-        [
-            "extract",
-            str(BREAST),
-            str(missing),
-            "-o",
-            str(output),
-            "--config",
-            str(config),
-            "-q",
-            "--jobs",
-            "1",
-        ]
-    )
+    code, table = _extract(tmp_path, BREAST, tmp_path / "missing.nii.gz")
     assert code == 1
-    table = pd.read_csv(output)
     assert list(table["status"]) == ["ok", "error"]
     assert "missing.nii.gz" in table["error"].iloc[1]
     assert "1 ok, 1 failed" in capsys.readouterr().err
