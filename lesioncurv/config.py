@@ -23,6 +23,7 @@ from lesioncurv.descriptors import (
     DEFAULT_ALIGNMENT_ANGLE_DEGREES,
     DEFAULT_FLAT_TOLERANCE,
     DEFAULT_SPECTRUM_BINS,
+    METHODS,
     QUANTITIES,
     SpectrumBins,
 )
@@ -34,18 +35,11 @@ __all__ = [
     "DEFAULT_CONFIG",
     "config_to_yaml",
     "load_config",
-    "surface_scales",
 ]
 
 #: Curvature method families a row can describe (SPEC.md, "The six curvature
 #: methods"; the triangular family holds both the paper's H and G).
-CURVATURE_METHODS: tuple[str, ...] = (
-    "triangular",
-    "laplace_beltrami",
-    "concentrated",
-    "barycentric",
-    "vertex",
-)
+CURVATURE_METHODS: tuple[str, ...] = tuple(METHODS)
 NORMAL_OPTIONS = ("tip", "angle", "area", "max")
 WEIGHTING_OPTIONS = ("paper", "area")
 COMPONENT_OPTIONS = ("merge", "split")
@@ -318,8 +312,3 @@ def load_config(config: str | Path | Mapping[str, Any] | None = None) -> dict[st
 def config_to_yaml(config: Mapping[str, Any]) -> str:
     """Return a configuration as YAML text (the format :func:`load_config` reads)."""
     return yaml.safe_dump(dict(config), sort_keys=False, default_flow_style=None)
-
-
-def surface_scales(config: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """Return the validated list of surfaces (``name``, ``mode``, ``options``) of a config."""
-    return list(config["surfaces"])
