@@ -8,15 +8,15 @@ Prints, never asserts. Run from the repository root::
 
 Every timing is the median of ``--runs`` runs (default 5) in this one process;
 ratios to VTK's ``vtkCurvatures`` (mean + Gaussian) are what count on a shared
-machine. The headline alternates ``curvatures(...)`` as installed (serial
-kernels unless ``lesioncurv.curvature.geometry.PARALLEL_MIN_FACES`` is set) with
-VTK, then the parallel kernels (``PARALLEL_MIN_FACES`` set to
-``--parallel-min-faces``, all numba threads) with VTK, and prints the minimum
-and median of each; the parallel runs come last because libgomp's spinning
-threads slow whatever runs right after them. Peak extra memory is measured in
-a fresh child process per size as the rise of the peak resident set size (``VmHWM``, reset through
-``/proc/self/clear_refs``) during one ``curvatures(...)`` call; numba's
-allocations are invisible to ``tracemalloc``, so RSS is used.
+machine. The headline alternates ``curvatures(...)`` as installed (2 threads
+when the machine has two CPUs, ``lesioncurv.curvature.geometry.get_num_threads``),
+``curvatures(...)`` on one thread (``set_num_threads(1)``, what a batch worker
+runs) and VTK, and prints the minimum and median wall and CPU time of each
+with its ratio to VTK. Peak extra memory is measured in a fresh child process
+per size as the rise of the peak resident set size (``VmHWM``, reset through
+``/proc/self/clear_refs``) during the first ``curvatures(...)`` call on the
+mesh (scratch arrays included: the engine keeps them for the next call);
+numba's allocations are invisible to ``tracemalloc``, so RSS is used.
 """
 
 from __future__ import annotations
@@ -69,16 +69,16 @@ def interleaved(fns: dict[str, Callable[[], object]], runs: int) -> dict[str, li
     return samples
 
 
-def with_parallel(min_faces: int, fn: Callable[[], object]) -> Callable[[], object]:
-    """Return ``fn`` run with ``geometry.PARALLEL_MIN_FACES = min_faces`` (restored afterwards)."""
+def on_threads(threads: int, fn: Callable[[], object]) -> Callable[[], object]:
+    """Return ``fn`` run with the engine on ``threads`` threads (restored afterwards)."""
 
     def run() -> object:
-        before = geometry.PARALLEL_MIN_FACES
-        geometry.PARALLEL_MIN_FACES = min_faces
+        before = geometry.get_num_threads()
+        geometry.set_num_threads(threads)
         try:
             return fn()
         finally:
-            geometry.PARALLEL_MIN_FACES = before
+            geometry.set_num_threads(before)
 
     return run
 
@@ -144,36 +144,28 @@ def peak_memory_child(n_faces: int) -> None:
     print(f"{peak - base} {kept} {int(reset)} {len(f)}")
 
 
-def cold_start(
-    n_faces: int, repeats: int, cache_dir: str | None = None, parallel_min_faces: int | None = None
-) -> None:
+def cold_start(n_faces: int, repeats: int, cache_dir: str | None = None) -> None:
     """Time import and the first two ``curvatures()`` calls in fresh processes.
 
     ``cache_dir``: a ``NUMBA_CACHE_DIR`` for the children; a fresh empty one
     makes the first child compile every kernel it uses (the first run after
-    installation), the following children load what it cached.
-    ``parallel_min_faces``: set ``PARALLEL_MIN_FACES`` in the children."""
+    installation), the following children load what it cached."""
     code = (
         "import time; t0 = time.perf_counter();"
         "import numpy as np; import lesioncurv.curvature as c; t1 = time.perf_counter();"
-        "c.geometry.PARALLEL_MIN_FACES = {threshold};"
         "from phantoms.meshes import torus; v, f = torus({a}, {b});"
         "t2 = time.perf_counter(); c.curvatures(v, f); t3 = time.perf_counter();"
         "c.curvatures(v, f); t4 = time.perf_counter();"
         "print(f'{{t1 - t0:.3f}} {{t3 - t2:.3f}} {{t4 - t3:.3f}}')"
     )
     b = max(3, round(np.sqrt(n_faces / 4.0)))
-    code = code.format(a=2 * b, b=b, threshold=parallel_min_faces)
+    code = code.format(a=2 * b, b=b)
     env = dict(os.environ)
     where = "the package's __pycache__"
     if cache_dir is not None:
         env["NUMBA_CACHE_DIR"] = cache_dir
         where = f"NUMBA_CACHE_DIR={cache_dir}, empty before the first child"
-    parallel = parallel_min_faces is not None and 4 * b * b >= parallel_min_faces
-    path = "parallel" if parallel and numba.get_num_threads() > 1 else "serial"
-    print(
-        f"\ncold start, {4 * b * b} faces ({path} kernels), fresh process each, cache in {where}:"
-    )
+    print(f"\ncold start, {4 * b * b} faces, fresh process each, cache in {where}:")
     print("  import lesioncurv.curvature [s] | first curvatures() [s] | second call [s]")
     for _ in range(repeats):
         out = subprocess.run(
@@ -193,12 +185,6 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--trimesh-max", type=int, default=100_000, help="skip trimesh above this")
     parser.add_argument("--cold-start", action="store_true", help="only the cold-start measurement")
-    parser.add_argument(
-        "--parallel-min-faces",
-        type=int,
-        default=200_000,
-        help="PARALLEL_MIN_FACES for the parallel-kernel runs (default 200000)",
-    )
     parser.add_argument("--no-memory", action="store_true")
     parser.add_argument("--memory-child", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -210,11 +196,11 @@ def main() -> None:
 
         cold_start(10_000, 3)
         cold_start(100, 3)
-        cold_start(300_000, 3, parallel_min_faces=args.parallel_min_faces)
+        cold_start(300_000, 3)
         with tempfile.TemporaryDirectory() as empty:
             cold_start(10_000, 2, empty)
         with tempfile.TemporaryDirectory() as empty:
-            cold_start(300_000, 2, empty, parallel_min_faces=args.parallel_min_faces)
+            cold_start(300_000, 2, empty)
         return
 
     try:
@@ -229,12 +215,10 @@ def main() -> None:
     print(f"OPENBLAS_CORETYPE={coretype} OPENBLAS_L2_SIZE={l2} blas={blas}")
     v0, f0 = torus_with_faces(200)
     curvatures(v0, f0)  # compile / load the numba cache before timing
-    with_parallel(0, lambda: curvatures(v0, f0))()  # the same for the parallel kernels
     print(
-        f"numba {numba.__version__}, threading layer {numba.threading_layer()},"
-        f" {numba.get_num_threads()} threads (NUMBA_NUM_THREADS="
-        f"{os.environ.get('NUMBA_NUM_THREADS')}); PARALLEL_MIN_FACES as installed"
-        f" {geometry.PARALLEL_MIN_FACES}, for the parallel runs {args.parallel_min_faces};"
+        f"numba {numba.__version__}; engine threads as installed {geometry.get_num_threads()}"
+        f" (LESIONCURV_THREADS={os.environ.get('LESIONCURV_THREADS')}), meshes of at least"
+        f" {geometry.SPLIT_MIN_FACES} faces split in two halves;"
         f" load average {' '.join(f'{x:.1f}' for x in os.getloadavg())}"
     )
 
@@ -261,26 +245,18 @@ def bench_size(n_faces: int, args: argparse.Namespace) -> None:
     ours = rows["curvatures(...) all methods + directions"]
     reference = None
     headline = None
-    threads = numba.get_num_threads()
-    parallel_name = (
-        f"parallel, {threads} thr" if m >= args.parallel_min_faces else "serial (< threshold)"
-    )
+    installed = f"installed, {geometry.get_num_threads()} thr"
+    if m < geometry.SPLIT_MIN_FACES:
+        installed += " (1 used)"
     try:
         poly = vtk_polydata(v, f)
         reference = median_time(lambda: vtk_mean_gaussian(poly), args.runs)
         rows["VTK vtkCurvatures mean + Gaussian"] = reference
         headline = interleaved(
             {
-                "curvatures (installed)": lambda: curvatures(v, f),
+                installed: lambda: curvatures(v, f),
+                "1 thread": on_threads(1, lambda: curvatures(v, f)),
                 "VTK mean + Gaussian": lambda: vtk_mean_gaussian(poly),
-            },
-            args.runs,
-        )
-        # last: libgomp's worker threads keep spinning after a parallel region
-        parallel_runs = interleaved(
-            {
-                parallel_name: with_parallel(args.parallel_min_faces, lambda: curvatures(v, f)),
-                "VTK (with parallel)": lambda: vtk_mean_gaussian(poly),
             },
             args.runs,
         )
@@ -318,7 +294,7 @@ def bench_size(n_faces: int, args: argparse.Namespace) -> None:
     if headline:
         med = statistics.median
         print(f"  --> interleaved, {args.runs} runs each (min / median), ratio to VTK of its set:")
-        for runs in (headline, parallel_runs):
+        for runs in (headline,):
             vtk_walls, vtk_cpus = list(runs.values())[-1]
             for label, (walls, cpus) in runs.items():
                 print(

@@ -1,24 +1,26 @@
-"""Compiled (numba) loops over faces and corners for the curvature engine.
+"""Compiled (numba) loops of the curvature engine.
 
-Each kernel is one pass over the faces that gathers the three corners,
-computes the per-face quantities and scatters per-corner contributions to the
-vertices — the work numpy would spread over dozens of (m, 3, 3) temporaries.
+Two kinds of pass:
+
+- *face passes* run over a range ``lo:hi`` of faces, gather the three
+  corners, compute the per-face quantities and scatter per-corner
+  contributions into a packed per-vertex accumulator ``acc`` (n, channels);
+- *vertex passes* run over the vertices and gather each vertex's corners
+  through the corner adjacency of :func:`fill_corners` (a counting sort,
+  stable in face order), so each vertex writes only its own outputs and its
+  corners are visited in the same order as a face pass would scatter them.
+
 The formulas are those of ``docs/methods.md``; the corner convention is the
-one of :mod:`lesioncurv.curvature.geometry` (``E_k = x_{k+2} − x_{k+1}``,
-edges leaving corner k: ``E_{k+2}`` and ``−E_{k+1}``).
+one of :mod:`lesioncurv.curvature.geometry` (``E_k = x_{k+2} − x_{k+1}``, the
+edges leaving corner k are ``E_{k+2}`` and ``−E_{k+1}``).
 
-Serial and parallel paths share one loop body per pass, ``_<pass>_range(...,
-lo, hi, ...)``, which handles the faces ``lo:hi`` and scatters into a packed
-per-vertex accumulator ``acc`` (n, channels). The serial kernel runs it once
-over all faces. The ``*_parallel`` kernel (``parallel=True``) splits the faces
-into ``chunks`` contiguous ranges, runs them under ``prange`` with one private
-accumulator per chunk (a scatter into a shared array would race) and sums the
-chunks per vertex afterwards. A vertex whose faces all lie in one chunk gets
-bit-identical sums; for the others the sum is reassociated (≈ 1 ulp per sum,
-amplified where a result cancels, e.g. the angle deficit; docs/methods.md).
-Per-face outputs are written by their own face only. All kernels are
-``cache=True``; the parallel ones are used only when
-``geometry.PARALLEL_MIN_FACES`` is set (opt-in).
+Every large array is allocated by the caller with numpy and passed in: numpy
+advises transparent huge pages for large allocations and numba's allocator
+does not, and first-touch page faults of freshly mapped memory were a third of
+the engine's time at 1M faces (docs/methods.md, "Implementation and speed").
+The kernels allocate only a few scalars' worth of scratch. Arctangents are
+left to numpy's SIMD ``arctan2`` between passes (2.5 ns per value against
+18 ns for ``math.atan2`` in a loop here), in cache-sized blocks of faces.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 # Floating-point licences: fused multiply-add and reciprocal multiplication
 # only (no "no-NaN"/"no-inf"/"no-signed-zero" assumptions, no reassociation),
@@ -38,30 +40,15 @@ RULE_ANGLE = 0
 RULE_AREA = 1
 RULE_MAX = 2
 
+# columns of the geometry accumulator filled by face_basics and add_tip_sums
+GEOMETRY_CHANNELS = 7  # 0 A_p/3, 1 mixed area, 2 Σφ, 3 Σφ (non-degenerate), 4–6 normal sum
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
-def _chunk_bounds(m, chunks, c):
-    """Faces ``lo:hi`` of chunk ``c`` of ``chunks`` near-equal contiguous ranges of ``m``."""
-    return (m * c) // chunks, (m * (c + 1)) // chunks
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
-def sum_parts(parts):
-    """Per-vertex sum over the chunk axis of ``parts`` (chunks, n, c), in chunk order, into
-    ``parts[0]`` (returned; no fresh array to page in).
-
-    Chunk 0 comes first, so a vertex touched by one chunk only keeps its exact sum."""
-    chunks, n, channels = parts.shape
-    for p in prange(n):
-        for j in range(channels):
-            s = parts[0, p, j]
-            for c in range(1, chunks):
-                s += parts[c, p, j]
-            parts[0, p, j] = s
-    return parts[0]
+# columns of the curvature accumulator of face_and_vertex_curvatures
+# 0 Σw, 1 Σw H_t, 2 Σw G_t, 3 Σw H_tp (barycentric), 4 its Σw, 5 cotan Laplacian·n_p
+CURVATURE_CHANNELS = 6
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _corner_edges(V, F, t, E):
     """Fill E[k] = x_{k+2} − x_{k+1} for face t."""
     for k in range(3):
@@ -71,15 +58,30 @@ def _corner_edges(V, F, t, E):
             E[k, i] = V[a, i] - V[b, i]
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _face_basics_range(V, F, tol, rule, lo, hi, dbl, dots, fn, degen, acc):
-    """Faces lo:hi of :func:`face_basics`; scatters into ``acc`` (n, 2) A_p/3 and mixed area,
-    or (n, 5) with the vertex-normal sum of the ``"area"`` and ``"max"`` rules."""
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")
+def _corner_dot(E, k):
+    """Dot product of the two edges leaving corner k, ``E_{k+2}·(−E_{k+1})``.
+
+    ``0.0 − x`` turns −0.0 into +0.0: a zero-length edge gives angle 0, not π."""
+    k1 = (k + 1) % 3
+    k2 = (k + 2) % 3
+    return 0.0 - (E[k1, 0] * E[k2, 0] + E[k1, 1] * E[k2, 1] + E[k1, 2] * E[k2, 2])
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def face_basics(V, F, tol, rule, lo, hi, dbl, fn, degen, dots, acc):
+    """Faces lo:hi: doubled areas ``dbl``, unit normals ``fn``, degeneracy ``degen`` (written
+    at ``t``), corner dot products ``dots`` (written at ``t − lo``: a block buffer); adds
+    A_p/3 and the mixed Voronoi area to ``acc`` columns 0–1 and, for the ``"area"`` and
+    ``"max"`` rules, the vertex-normal sum to columns 4–6.
+
+    Tip angles are ``atan2(2A_t, dots)``, evaluated by the caller with numpy."""
     N = np.empty(3)
     sq = np.empty(3)
     cot = np.empty(3)
     E = np.empty((3, 3))
     for t in range(lo, hi):
+        b = t - lo
         _corner_edges(V, F, t, E)
         N[0] = E[1, 1] * E[2, 2] - E[1, 2] * E[2, 1]
         N[1] = E[1, 2] * E[2, 0] - E[1, 0] * E[2, 2]
@@ -92,10 +94,7 @@ def _face_basics_range(V, F, tol, rule, lo, hi, dbl, dots, fn, degen, acc):
             sq[k] = s
             if s > longest:
                 longest = s
-            k1 = (k + 1) % 3
-            k2 = (k + 2) % 3
-            # + 0.0 turns -0.0 into +0.0: a zero-length edge gives angle 0, not π
-            dots[t, k] = 0.0 - (E[k1, 0] * E[k2, 0] + E[k1, 1] * E[k2, 1] + E[k1, 2] * E[k2, 2])
+            dots[b, k] = _corner_dot(E, k)
         bad = d2 <= tol * longest
         degen[t] = bad
         for k in range(3):
@@ -110,15 +109,15 @@ def _face_basics_range(V, F, tol, rule, lo, hi, dbl, dots, fn, degen, acc):
             fn[t, i] = N[i] * inv
         obtuse = False
         for k in range(3):
-            cot[k] = dots[t, k] * inv
-            if dots[t, k] < 0.0:
+            cot[k] = dots[b, k] * inv
+            if dots[b, k] < 0.0:
                 obtuse = True
         for k in range(3):
             p = F[t, k]
             k1 = (k + 1) % 3
             k2 = (k + 2) % 3
             if obtuse:
-                acc[p, 1] += (0.5 if dots[t, k] < 0.0 else 0.25) * area
+                acc[p, 1] += (0.5 if dots[b, k] < 0.0 else 0.25) * area
             else:
                 acc[p, 1] += (sq[k2] * cot[k2] + sq[k1] * cot[k1]) / 8.0
             if rule == RULE_AREA:
@@ -128,80 +127,76 @@ def _face_basics_range(V, F, tol, rule, lo, hi, dbl, dots, fn, degen, acc):
             else:
                 continue
             for i in range(3):
-                acc[p, 2 + i] += w * N[i]
+                acc[p, 4 + i] += w * N[i]
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _split_basics(acc):
-    normal_sum = acc[:, 2:].copy() if acc.shape[1] > 2 else np.zeros((acc.shape[0], 3))
-    return acc[:, 0].copy(), acc[:, 1].copy(), normal_sum
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def face_basics(V, F, tol, rule):
-    """Per-face doubled areas, corner dot products, unit normals, degeneracy; per-vertex
-    A_p/3, mixed Voronoi areas and (``"area"``, ``"max"`` rules) the vertex-normal sums.
-
-    Tip angles are ``atan2(2A_t, dots)``, evaluated afterwards by numpy's SIMD
-    ``arctan2``; cotangents are ``dots/(2A_t)``, recomputed where needed instead
-    of stored (one (m, 3) array less to allocate and page in)."""
-    m = F.shape[0]
-    dbl = np.empty(m)
-    dots = np.empty((m, 3))
-    fn = np.empty((m, 3))
-    degen = np.empty(m, dtype=np.bool_)
-    acc = np.zeros((V.shape[0], 2 if rule == RULE_ANGLE else 5))
-    _face_basics_range(V, F, tol, rule, 0, m, dbl, dots, fn, degen, acc)
-    return (dbl, dots, fn, degen) + _split_basics(acc)
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
-def face_basics_parallel(V, F, tol, rule, chunks):
-    """:func:`face_basics` over ``chunks`` face ranges in parallel."""
-    m = F.shape[0]
-    dbl = np.empty(m)
-    dots = np.empty((m, 3))
-    fn = np.empty((m, 3))
-    degen = np.empty(m, dtype=np.bool_)
-    parts = np.zeros((chunks, V.shape[0], 2 if rule == RULE_ANGLE else 5))
-    for c in prange(chunks):
-        lo, hi = _chunk_bounds(m, chunks, c)
-        _face_basics_range(V, F, tol, rule, lo, hi, dbl, dots, fn, degen, parts[c])
-    return (dbl, dots, fn, degen) + _split_basics(sum_parts(parts))
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _angle_normals_range(F, angles, fn, degen, lo, hi, acc):
-    """Faces lo:hi: add ``a_tp n_t`` of the non-degenerate faces to ``acc`` (n, 3)."""
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def add_tip_sums(F, tip, fn, degen, lo, hi, want_normals, acc):
+    """Faces lo:hi (tip angles in the block buffer ``tip`` at ``t − lo``): add ``Σ φ_tp`` to
+    ``acc`` column 2, the same over non-degenerate faces to column 3 and, if
+    ``want_normals``, ``Σ φ_tp n_t`` to columns 4–6."""
     for t in range(lo, hi):
-        if degen[t]:
-            continue
+        good = not degen[t]
         for k in range(3):
             p = F[t, k]
-            a = angles[t, k]
-            acc[p, 0] += a * fn[t, 0]
-            acc[p, 1] += a * fn[t, 1]
-            acc[p, 2] += a * fn[t, 2]
+            a = tip[t - lo, k]
+            acc[p, 2] += a
+            if good:
+                acc[p, 3] += a
+                if want_normals:
+                    acc[p, 4] += a * fn[t, 0]
+                    acc[p, 5] += a * fn[t, 1]
+                    acc[p, 6] += a * fn[t, 2]
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def add_angle_normals(F, angles, fn, degen, normal_sum):
-    """Add ``a_tp n_t`` of the non-degenerate faces to ``normal_sum`` (n, 3) in place."""
-    _angle_normals_range(F, angles, fn, degen, 0, F.shape[0], normal_sum)
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
-def add_angle_normals_parallel(F, angles, fn, degen, parts):
-    """:func:`add_angle_normals` into per-chunk sums ``parts`` (chunks, n, 3), in place;
-    the caller sums them with :func:`sum_parts` after the last block of faces."""
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def corner_dots(V, F):
+    """(m, 3) dot product of the two edges leaving each corner (the same bits as
+    :func:`face_basics`)."""
     m = F.shape[0]
-    chunks = parts.shape[0]
-    for c in prange(chunks):
-        lo, hi = _chunk_bounds(m, chunks, c)
-        _angle_normals_range(F, angles, fn, degen, lo, hi, parts[c])
+    out = np.empty((m, 3))
+    E = np.empty((3, 3))
+    for t in range(m):
+        _corner_edges(V, F, t, E)
+        for k in range(3):
+            out[t, k] = _corner_dot(E, k)
+    return out
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def normalise(vectors, fallback, lo, hi, out):
+    """Write the unit rows lo:hi of ``vectors`` (n, 3) to ``out``; a zero row takes
+    ``fallback``'s row (zero stays zero).
+
+    ``fallback`` may have zero rows, then zero rows stay zero; use
+    :func:`has_zero_rows` first to build it only when needed."""
+    for p in range(lo, hi):
+        x = vectors[p, 0]
+        y = vectors[p, 1]
+        z = vectors[p, 2]
+        length = math.sqrt(x * x + y * y + z * z)
+        if length == 0.0 and fallback.shape[0] > 0:
+            x = fallback[p, 0]
+            y = fallback[p, 1]
+            z = fallback[p, 2]
+            length = math.sqrt(x * x + y * y + z * z)
+        if length == 0.0:
+            length = 1.0
+        out[p, 0] = x / length
+        out[p, 1] = y / length
+        out[p, 2] = z / length
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def has_zero_rows(vectors):
+    """True if some row of ``vectors`` (n, 3) is exactly zero."""
+    for p in range(vectors.shape[0]):
+        if vectors[p, 0] == 0.0 and vectors[p, 1] == 0.0 and vectors[p, 2] == 0.0:
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
 def first_face_normals(F, fn, degen, n):
     """Per vertex, the unit normal of its lowest-numbered non-degenerate face (else 0)."""
     out = np.zeros((n, 3))
@@ -219,9 +214,79 @@ def first_face_normals(F, fn, degen, n):
     return out
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _angle_sums_range(F, angles, fn, degen, lo, hi, want_normals, acc):
-    """Faces lo:hi of :func:`add_angle_sums` into ``acc`` (n, 2) or, with normals, (n, 5)."""
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def projected_angle_arguments(V, F, dbl, degen, vn, lo, hi, solid, y, x, num, den):
+    """Faces lo:hi (outputs at ``t − lo``): arguments ``(y, x)`` of the projected tip angles
+    ``φ' = atan2(y, x)`` (Eqs. 7–8) and, if ``solid``, ``(num, den)`` of the solid angle
+    of the three vertex normals, ``ω_t = 2·atan2(num, den)`` (Eq. 3, van Oosterom–Strackee).
+
+    ``y = |n·N_t|``, ``x = e1·e2 − (n·e1)(n·e2)`` with e1, e2 the edges leaving
+    the corner and n the vertex normal. A degenerate face has no plane to
+    project from: its arguments are those of its tip angle, so ``φ' = φ`` and it
+    adds nothing to the angle deficit (its ``(num, den)`` are ``(0, 1)``).
+    """
+    E = np.empty((3, 3))
+    C = np.empty((3, 3))
+    for t in range(lo, hi):
+        b = t - lo
+        _corner_edges(V, F, t, E)
+        if degen[t]:
+            for k in range(3):
+                y[b, k] = dbl[t]
+                x[b, k] = _corner_dot(E, k)
+            if solid:
+                num[b] = 0.0
+                den[b] = 1.0
+            continue
+        nx = E[1, 1] * E[2, 2] - E[1, 2] * E[2, 1]
+        ny = E[1, 2] * E[2, 0] - E[1, 0] * E[2, 2]
+        nz = E[1, 0] * E[2, 1] - E[1, 1] * E[2, 0]
+        for k in range(3):
+            p = F[t, k]
+            k1 = (k + 1) % 3
+            k2 = (k + 2) % 3
+            n0 = vn[p, 0]
+            n1 = vn[p, 1]
+            n2 = vn[p, 2]
+            C[k, 0] = n0
+            C[k, 1] = n1
+            C[k, 2] = n2
+            # edges leaving corner k: e1 = E_{k+2}, e2 = -E_{k+1}
+            ne1 = n0 * E[k2, 0] + n1 * E[k2, 1] + n2 * E[k2, 2]
+            ne2 = -(n0 * E[k1, 0] + n1 * E[k1, 1] + n2 * E[k1, 2])
+            y[b, k] = abs(n0 * nx + n1 * ny + n2 * nz)
+            x[b, k] = _corner_dot(E, k) - ne1 * ne2
+        if solid:
+            num[b] = (
+                C[0, 0] * (C[1, 1] * C[2, 2] - C[1, 2] * C[2, 1])
+                + C[0, 1] * (C[1, 2] * C[2, 0] - C[1, 0] * C[2, 2])
+                + C[0, 2] * (C[1, 0] * C[2, 1] - C[1, 1] * C[2, 0])
+            )
+            dd = 1.0
+            for i in range(3):
+                dd += C[0, i] * C[1, i] + C[1, i] * C[2, i] + C[2, i] * C[0, i]
+            den[b] = dd
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def add_angle_normals(F, angles, fn, degen, lo, hi, acc):
+    """Faces lo:hi (angles in a block buffer at ``t − lo``): add ``a_tp n_t`` of the
+    non-degenerate faces to ``acc`` (n, 3)."""
+    for t in range(lo, hi):
+        if degen[t]:
+            continue
+        for k in range(3):
+            p = F[t, k]
+            a = angles[t - lo, k]
+            acc[p, 0] += a * fn[t, 0]
+            acc[p, 1] += a * fn[t, 1]
+            acc[p, 2] += a * fn[t, 2]
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def add_angle_sums(F, angles, degen, lo, hi, acc):
+    """Faces lo:hi (angles of the whole mesh, (m, 3)): add ``Σ a_tp`` to ``acc`` column 0 and
+    the same over non-degenerate faces to column 1."""
     for t in range(lo, hi):
         good = not degen[t]
         for k in range(3):
@@ -230,73 +295,9 @@ def _angle_sums_range(F, angles, fn, degen, lo, hi, want_normals, acc):
             acc[p, 0] += a
             if good:
                 acc[p, 1] += a
-                if want_normals:
-                    acc[p, 2] += a * fn[t, 0]
-                    acc[p, 3] += a * fn[t, 1]
-                    acc[p, 4] += a * fn[t, 2]
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def split_angle_sums(acc):
-    """Columns of an angle-sum accumulator (n, 2) or (n, 5): ``Σ a_tp`` (all faces),
-    ``Σ a_tp`` (non-degenerate faces), ``Σ a_tp n_t`` ((0, 3) if not accumulated)."""
-    normal_sum = acc[:, 2:].copy() if acc.shape[1] > 2 else np.zeros((0, 3))
-    return acc[:, 0].copy(), acc[:, 1].copy(), normal_sum
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def add_angle_sums(F, angles, fn, degen, lo, hi, acc):
-    """Add the angle sums of faces lo:hi to ``acc`` (n, 2), or (n, 5) with the
-    ``Σ a_tp n_t`` of the angle / tip normal rules, in place (see :func:`split_angle_sums`)."""
-    _angle_sums_range(F, angles, fn, degen, lo, hi, acc.shape[1] > 2, acc)
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
-def add_angle_sums_parallel(F, angles, fn, degen, lo, hi, parts):
-    """:func:`add_angle_sums` into per-chunk sums ``parts`` (chunks, n, 2 or 5), in place."""
-    chunks = parts.shape[0]
-    want_normals = parts.shape[2] > 2
-    for c in prange(chunks):
-        a, b = _chunk_bounds(hi - lo, chunks, c)
-        _angle_sums_range(F, angles, fn, degen, lo + a, lo + b, want_normals, parts[c])
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def normalise(vectors, fallback):
-    """Unit rows of ``vectors``; a zero row takes ``fallback``'s row (zero stays zero).
-
-    ``fallback`` may have zero rows, then zero rows stay zero; use
-    :func:`has_zero_rows` first to build it only when needed."""
-    n = vectors.shape[0]
-    out = np.empty((n, 3))
-    for p in range(n):
-        x = vectors[p, 0]
-        y = vectors[p, 1]
-        z = vectors[p, 2]
-        length = math.sqrt(x * x + y * y + z * z)
-        if length == 0.0 and fallback.shape[0] > 0:
-            x = fallback[p, 0]
-            y = fallback[p, 1]
-            z = fallback[p, 2]
-            length = math.sqrt(x * x + y * y + z * z)
-        if length == 0.0:
-            length = 1.0
-        out[p, 0] = x / length
-        out[p, 1] = y / length
-        out[p, 2] = z / length
-    return out
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def has_zero_rows(vectors):
-    """True if some row of ``vectors`` (n, 3) is exactly zero."""
-    for p in range(vectors.shape[0]):
-        if vectors[p, 0] == 0.0 and vectors[p, 1] == 0.0 and vectors[p, 2] == 0.0:
-            return True
-    return False
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")
 def tangent_frame(nx, ny, nz):
     """Deterministic tangent frame of a unit normal: e1 = (h × n)⁰, e2 = n × e1,
     with h = z unless |n_z| >= 0.9, then h = x."""
@@ -319,130 +320,19 @@ def tangent_frame(nx, ny, nz):
     return ax, ay, az, bx, by, bz
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def tangent_frames(vn):
-    """(n, 6) rows ``(e1, e2)`` of :func:`tangent_frame` for every vertex normal."""
-    n = vn.shape[0]
-    out = np.empty((n, 6))
-    for p in range(n):
-        ax, ay, az, bx, by, bz = tangent_frame(vn[p, 0], vn[p, 1], vn[p, 2])
-        out[p, 0] = ax
-        out[p, 1] = ay
-        out[p, 2] = az
-        out[p, 3] = bx
-        out[p, 4] = by
-        out[p, 5] = bz
-    return out
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def face_and_vertex_curvatures(
+    V, F, dbl, fn, phi, degen, vn, omega, use_tip, area_weighting, want_face_values,
+    lo, hi, H, G, vdir, acc,
+):  # fmt: skip
+    """One pass over the faces lo:hi: per-face H_t, G_t = ω_t/A_t, v_t; per-vertex transfer sums of
+    the triangular H and G, the barycentric corner means and the cotan Laplacian·n_p
+    (``acc`` (n, 6), channels as in :data:`CURVATURE_CHANNELS`).
 
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _projected_angle_arguments_range(V, F, dbl, dots, degen, vn, solid, lo, hi, y, x, num, den):
-    """Faces lo:hi of :func:`projected_angle_arguments`."""
-    E = np.empty((3, 3))
-    C = np.empty((3, 3))
-    for t in range(lo, hi):
-        d2 = dbl[t]
-        if degen[t]:
-            for k in range(3):
-                y[t, k] = d2
-                x[t, k] = dots[t, k]
-            continue
-        _corner_edges(V, F, t, E)
-        nx = E[1, 1] * E[2, 2] - E[1, 2] * E[2, 1]
-        ny = E[1, 2] * E[2, 0] - E[1, 0] * E[2, 2]
-        nz = E[1, 0] * E[2, 1] - E[1, 1] * E[2, 0]
-        for k in range(3):
-            p = F[t, k]
-            k1 = (k + 1) % 3
-            k2 = (k + 2) % 3
-            n0 = vn[p, 0]
-            n1 = vn[p, 1]
-            n2 = vn[p, 2]
-            C[k, 0] = n0
-            C[k, 1] = n1
-            C[k, 2] = n2
-            # edges leaving corner k: e1 = E_{k+2}, e2 = -E_{k+1}
-            ne1 = n0 * E[k2, 0] + n1 * E[k2, 1] + n2 * E[k2, 2]
-            ne2 = -(n0 * E[k1, 0] + n1 * E[k1, 1] + n2 * E[k1, 2])
-            y[t, k] = abs(n0 * nx + n1 * ny + n2 * nz)
-            x[t, k] = dots[t, k] - ne1 * ne2
-        if solid:
-            num[t] = (
-                C[0, 0] * (C[1, 1] * C[2, 2] - C[1, 2] * C[2, 1])
-                + C[0, 1] * (C[1, 2] * C[2, 0] - C[1, 0] * C[2, 2])
-                + C[0, 2] * (C[1, 0] * C[2, 1] - C[1, 1] * C[2, 0])
-            )
-            dd = 1.0
-            for i in range(3):
-                dd += C[0, i] * C[1, i] + C[1, i] * C[2, i] + C[2, i] * C[0, i]
-            den[t] = dd
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def projected_angle_arguments(V, F, dbl, dots, degen, vn, solid):
-    """Arguments ``(y, x)`` (m, 3) of the projected tip angles ``φ' = atan2(y, x)`` (Eqs. 7–8)
-    and, if ``solid``, the arguments ``(num, den)`` (m,) of the solid angle of the
-    three vertex normals, ``ω_t = 2·atan2(num, den)`` (Eq. 3, van Oosterom–Strackee).
-
-    ``y = |n·N_t|``, ``x = e1·e2 − (n·e1)(n·e2)`` with e1, e2 the edges leaving
-    the corner and n the vertex normal. A degenerate face has no plane to
-    project from: its arguments are those of its tip angle, so ``φ' = φ`` and it
-    adds nothing to the angle deficit.
-    """
-    m = F.shape[0]
-    y = np.empty((m, 3))
-    x = np.empty((m, 3))
-    num = np.zeros(m if solid else 0)
-    den = np.ones(m if solid else 0)
-    _projected_angle_arguments_range(V, F, dbl, dots, degen, vn, solid, 0, m, y, x, num, den)
-    return y, x, num, den
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
-def projected_angle_arguments_parallel(V, F, dbl, dots, degen, vn, solid, chunks):
-    """:func:`projected_angle_arguments` over ``chunks`` face ranges in parallel."""
-    m = F.shape[0]
-    y = np.empty((m, 3))
-    x = np.empty((m, 3))
-    num = np.zeros(m if solid else 0)
-    den = np.ones(m if solid else 0)
-    for c in prange(chunks):
-        lo, hi = _chunk_bounds(m, chunks, c)
-        _projected_angle_arguments_range(V, F, dbl, dots, degen, vn, solid, lo, hi, y, x, num, den)
-    return y, x, num, den
-
-
-# channels of the packed per-vertex accumulator of face_and_vertex_curvatures
-# (one cache line per corner): 0 Σw, 1 Σw H_t, 2 Σw G_t, 3 Σw H_tp (barycentric),
-# 4 its Σw, 5 cotan Laplacian·n_p, 6, 7 doubled-angle direction sums
-_CURVATURE_CHANNELS = 8
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _curvatures_range(
-    V,
-    F,
-    dbl,
-    fn,
-    dots,
-    phi,
-    tip,
-    degen,
-    vn,
-    frames,
-    omega,
-    use_tip,
-    area_weighting,
-    want_face_values,
-    lo,
-    hi,
-    H,
-    G,
-    vdir,
-    acc,
-):
-    """Faces lo:hi of :func:`face_and_vertex_curvatures` (H, G written if
-    ``want_face_values``)."""
+    Transfer weights are ``φ'_tp`` (``·A_t`` if ``area_weighting``) or, at a vertex
+    with ``use_tip[p]``, the plain tip angle ``atan2(2A_t, dots)`` in its place.
+    ``H`` and ``G`` (m,) are written only if ``want_face_values``; ``vdir`` (m, 3)
+    always (the directions need it)."""
     E = np.empty((3, 3))
     C = np.empty((3, 3))  # corner normals
     u = np.empty(3)
@@ -488,6 +378,9 @@ def _curvatures_range(
         s12 = 0.5 * (a12 + a21) * inv
         Ht = 0.5 * (s11 + s22)
         Gt = omega[t] / (0.5 * d2)
+        if want_face_values:
+            H[t] = Ht
+            G[t] = Gt
         # eigenvector of [[s11, s12], [s12, s22]] for the eigenvalue of larger |λ|:
         # (s12, λ − s11) or (λ − s22, s12), whichever is longer (stable); (1, 0) if isotropic
         half = 0.5 * (s11 - s22)
@@ -510,15 +403,9 @@ def _curvatures_range(
         else:
             ct = 1.0
             st = 0.0
-        vx = ct * u[0] + st * w[0]
-        vy = ct * u[1] + st * w[1]
-        vz = ct * u[2] + st * w[2]
-        vdir[t, 0] = vx
-        vdir[t, 1] = vy
-        vdir[t, 2] = vz
-        if want_face_values:
-            H[t] = Ht
-            G[t] = Gt
+        vdir[t, 0] = ct * u[0] + st * w[0]
+        vdir[t, 1] = ct * u[1] + st * w[1]
+        vdir[t, 2] = ct * u[2] + st * w[2]
         # barycentric: h = sum_j n_j x E_j
         h[0] = 0.0
         h[1] = 0.0
@@ -532,7 +419,7 @@ def _curvatures_range(
             p = F[t, k]
             k1 = (k + 1) % 3
             k2 = (k + 2) % 3
-            wt = tip[t, k] if use_tip[p] else phi[t, k]
+            wt = math.atan2(d2, _corner_dot(E, k)) if use_tip[p] else phi[t, k]
             if area_weighting:
                 wt *= area
             acc[p, 0] += wt
@@ -545,62 +432,35 @@ def _curvatures_range(
                 acc[p, 4] += wt
             ne1 = C[k, 0] * E[k1, 0] + C[k, 1] * E[k1, 1] + C[k, 2] * E[k1, 2]
             ne2 = C[k, 0] * E[k2, 0] + C[k, 1] * E[k2, 1] + C[k, 2] * E[k2, 2]
-            # cot φ = dots·(1/2A_t), bit-identical to face_basics' cotangent
-            acc[p, 5] += (dots[t, k1] * inv) * ne1 - (dots[t, k2] * inv) * ne2
-            # v_t in the vertex frame; vertex_directions recomputes the same two dot
-            # products from the stored v_t (cheaper than storing six numbers per face)
-            c = vx * frames[p, 0] + vy * frames[p, 1] + vz * frames[p, 2]
-            sn = vx * frames[p, 3] + vy * frames[p, 4] + vz * frames[p, 5]
-            acc[p, 6] += phi[t, k] * (c * c - sn * sn)
-            acc[p, 7] += phi[t, k] * 2.0 * c * sn
+            # cot φ = dots·(1/2A_t), the same bits as MeshGeometry.cotangents
+            acc[p, 5] += (_corner_dot(E, k1) * inv) * ne1 - (_corner_dot(E, k2) * inv) * ne2
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def face_and_vertex_curvatures(
-    V, F, dbl, fn, dots, phi, tip, degen, vn, frames, omega, use_tip, area_weighting,
-    want_face_values,
-):  # fmt: skip
-    """One pass: per-face H_t, G_t = ω_t/A_t, v_t; per-vertex transfer sums of the
-    triangular H and G, the barycentric corner means and the cotan Laplacian·n_p;
-    the doubled-angle sums of v_t in each corner's vertex frame (:func:`tangent_frame`)
-    (``acc`` (n, 8), channels as in ``_CURVATURE_CHANNELS``). The per-face H_t and
-    G_t arrays are filled only if ``want_face_values`` (else empty: the per-vertex
-    transfer does not need them stored); v_t (m, 3) always (the directions need it)."""
-    m = F.shape[0]
-    mf = m if want_face_values else 0
-    H = np.empty(mf)
-    G = np.empty(mf)
-    vdir = np.empty((m, 3))
-    acc = np.zeros((V.shape[0], _CURVATURE_CHANNELS))
-    _curvatures_range(
-        V, F, dbl, fn, dots, phi, tip, degen, vn, frames, omega, use_tip, area_weighting,
-        want_face_values, 0, m, H, G, vdir, acc,
-    )  # fmt: skip
-    return H, G, vdir, acc
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def count_corners(F, lo, hi, counts):
+    """Add the number of corners of faces lo:hi at each vertex p to ``counts[p + 1]``."""
+    for t in range(lo, hi):
+        for k in range(3):
+            counts[F[t, k] + 1] += 1
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
-def face_and_vertex_curvatures_parallel(
-    V, F, dbl, fn, dots, phi, tip, degen, vn, frames, omega, use_tip, area_weighting,
-    want_face_values, chunks,
-):  # fmt: skip
-    """:func:`face_and_vertex_curvatures` over ``chunks`` face ranges in parallel."""
-    m = F.shape[0]
-    mf = m if want_face_values else 0
-    H = np.empty(mf)
-    G = np.empty(mf)
-    vdir = np.empty((m, 3))
-    parts = np.zeros((chunks, V.shape[0], _CURVATURE_CHANNELS))
-    for c in prange(chunks):
-        lo, hi = _chunk_bounds(m, chunks, c)
-        _curvatures_range(
-            V, F, dbl, fn, dots, phi, tip, degen, vn, frames, omega, use_tip, area_weighting,
-            want_face_values, lo, hi, H, G, vdir, parts[c],
-        )  # fmt: skip
-    return H, G, vdir, sum_parts(parts)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def fill_corners(F, lo, hi, fill, corner, dest):
+    """Place the corners of faces lo:hi in their vertices' slots (counting sort, stable in
+    face order): corner ``c = 3t + k`` sits at vertex ``F[t, k]`` and its half-edge
+    runs to ``dest = F[t, (k + 1) % 3]``; ``fill[p]`` is the next free slot of vertex p
+    (advanced in place). The corners of vertex p end up in face order in its slots, so a
+    vertex pass visits them in the order a face pass scatters them."""
+    for t in range(lo, hi):
+        for k in range(3):
+            p = F[t, k]
+            j = fill[p]
+            fill[p] += 1
+            corner[j] = 3 * t + k
+            dest[j] = F[t, (k + 1) % 3]
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _half_angle(c2, s2):
     """Unit (x, y) at half the angle of (c2, s2): the direction of (|·| + c2, s2) (sign-free
     reference of the doubled-angle sum); (0, 1) if that angle is exactly π, (1, 0) at zero."""
@@ -615,144 +475,124 @@ def _half_angle(c2, s2):
     return 1.0, 0.0
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _signed_direction_sums_range(F, vdir, frames, phi, degen, ref, lo, hi, acc):
-    """Faces lo:hi: add ``±φ' v_t`` (sign of ``v_t·ref_p``) to ``acc`` (n, 2) in vertex frames."""
-    for t in range(lo, hi):
-        if degen[t]:
-            continue
-        vx = vdir[t, 0]
-        vy = vdir[t, 1]
-        vz = vdir[t, 2]
-        for k in range(3):
-            p = F[t, k]
-            # the same expressions as in _curvatures_range, so the same bits
-            c = vx * frames[p, 0] + vy * frames[p, 1] + vz * frames[p, 2]
-            s = vx * frames[p, 3] + vy * frames[p, 4] + vz * frames[p, 5]
-            wt = phi[t, k] if c * ref[p, 0] + s * ref[p, 1] >= 0.0 else -phi[t, k]
-            acc[p, 0] += wt * c
-            acc[p, 1] += wt * s
+# corners per vertex kept in registers-sized scratch by vertex_directions (more are
+# recomputed from the face directions: same values, a little slower)
+_MAX_KEPT_CORNERS = 64
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _direction_reference(c2, s2):
-    n = c2.shape[0]
-    ref = np.empty((n, 2))
-    for p in range(n):
-        ref[p, 0], ref[p, 1] = _half_angle(c2[p], s2[p])
-    return ref
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")
+def _corner_in_frame(c, vdir, phi_flat, e1x, e1y, e1z, e2x, e2y, e2z):
+    """Face direction of corner ``c`` (unsigned: no floor-division sign fix, no negative
+    index wrap-around) in the frame (e1, e2), and its φ' (``phi_flat`` = φ' raveled)."""
+    t = c // np.uint64(3)
+    x = vdir[t, 0] * e1x + vdir[t, 1] * e1y + vdir[t, 2] * e1z
+    y = vdir[t, 0] * e2x + vdir[t, 1] * e2y + vdir[t, 2] * e2z
+    return x, y, phi_flat[c]
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _unit_vertex_directions(total, ref, frames):
-    """``total`` (n, 2) in vertex frames → unit 3-D directions; ``ref`` where ``total = 0``."""
-    n = total.shape[0]
-    out = np.empty((n, 3))
-    for p in range(n):
-        length = math.sqrt(total[p, 0] * total[p, 0] + total[p, 1] * total[p, 1])
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def vertex_directions(start, corner, vdir, phi, degen, vn, lo, hi, out):
+    """Write the unit principal directions of the vertices lo:hi to ``out`` (n, 3) (Eq. 22).
+
+    Per vertex p, in its tangent frame (:func:`tangent_frame` of ``vn[p]``), over
+    the corners of its non-degenerate faces: the reference orientation is the
+    half angle of the φ'-weighted doubled-angle sum of the face directions
+    ``v_t`` (sign-free); pass 1 signs each ``v_t`` by the reference and sums
+    ``φ'_tp s_t v_t``; pass 2 signs each by that sum and sums again; the
+    direction is that sum, normalised (the reference where it vanishes)."""
+    phi_flat = phi.reshape(-1)
+    kept_x = np.empty(_MAX_KEPT_CORNERS)
+    kept_y = np.empty(_MAX_KEPT_CORNERS)
+    kept_a = np.empty(_MAX_KEPT_CORNERS)
+    for p in range(lo, hi):
+        e1x, e1y, e1z, e2x, e2y, e2z = tangent_frame(vn[p, 0], vn[p, 1], vn[p, 2])
+        c2 = 0.0
+        s2 = 0.0
+        count = 0
+        for j in range(start[p], start[p + 1]):
+            cj = np.uint64(corner[j])
+            if degen[cj // np.uint64(3)]:
+                continue
+            c, s, a = _corner_in_frame(cj, vdir, phi_flat, e1x, e1y, e1z, e2x, e2y, e2z)
+            c2 += a * (c * c - s * s)
+            s2 += a * 2.0 * c * s
+            if count < _MAX_KEPT_CORNERS:
+                kept_x[count] = c
+                kept_y[count] = s
+                kept_a[count] = a
+            count += 1
+        r0, r1 = _half_angle(c2, s2)
+        ref0 = r0
+        ref1 = r1
+        for _ in range(2):
+            sum0 = 0.0
+            sum1 = 0.0
+            if count <= _MAX_KEPT_CORNERS:
+                for i in range(count):
+                    c = kept_x[i]
+                    s = kept_y[i]
+                    wt = kept_a[i] if c * ref0 + s * ref1 >= 0.0 else -kept_a[i]
+                    sum0 += wt * c
+                    sum1 += wt * s
+            else:
+                for j in range(start[p], start[p + 1]):
+                    cj = np.uint64(corner[j])
+                    if degen[cj // np.uint64(3)]:
+                        continue
+                    c, s, a = _corner_in_frame(cj, vdir, phi_flat, e1x, e1y, e1z, e2x, e2y, e2z)
+                    wt = a if c * ref0 + s * ref1 >= 0.0 else -a
+                    sum0 += wt * c
+                    sum1 += wt * s
+            ref0 = sum0
+            ref1 = sum1
+        length = math.sqrt(ref0 * ref0 + ref1 * ref1)
         if length > 0.0:
-            a = total[p, 0] / length
-            b = total[p, 1] / length
+            a0 = ref0 / length
+            a1 = ref1 / length
         else:
-            a = ref[p, 0]
-            b = ref[p, 1]
-        out[p, 0] = a * frames[p, 0] + b * frames[p, 3]
-        out[p, 1] = a * frames[p, 1] + b * frames[p, 4]
-        out[p, 2] = a * frames[p, 2] + b * frames[p, 5]
-    return out
+            a0 = r0
+            a1 = r1
+        out[p, 0] = a0 * e1x + a1 * e2x
+        out[p, 1] = a0 * e1y + a1 * e2y
+        out[p, 2] = a0 * e1z + a1 * e2z
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def vertex_directions(F, vdir, phi, degen, c2, s2, frames):
-    """Sign-coherent φ'-weighted sums of the face directions in each vertex frame (Eq. 22).
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def dihedral_arguments(V, fn, degen, start, corner, dest, lo, hi, y, x):
+    """Arguments ``(y, x)`` (3m,) of the dihedral angle ``β = atan2(y, x)`` at every corner
+    slot of :func:`fill_corners`.
 
-    ``vdir`` (m, 3): the face directions v_t, taken into the frame of each corner's
-    vertex (``frames``, (n, 6)); ``c2``, ``s2`` (n,): the φ'-weighted doubled-angle sums. Reference:
-    their half angle (sign-free). Pass 1 signs each v_t by the reference and
-    sums; pass 2 signs each v_t by that sum and sums again. Returns the unit
-    vertex directions (n, 3): ``v̂_p/|v̂_p|`` in 3-D, the reference where ``v̂_p = 0``.
-    """
-    m = F.shape[0]
-    ref = _direction_reference(c2, s2)
-    signs = ref
-    for _ in range(2):
-        total = np.zeros((c2.shape[0], 2))
-        _signed_direction_sums_range(F, vdir, frames, phi, degen, signs, 0, m, total)
-        signs = total
-    return _unit_vertex_directions(signs, ref, frames)
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
-def vertex_directions_parallel(F, vdir, phi, degen, c2, s2, frames, chunks):
-    """:func:`vertex_directions` with the two face passes over ``chunks`` ranges in parallel."""
-    m = F.shape[0]
-    ref = _direction_reference(c2, s2)
-    signs = ref
-    for _ in range(2):
-        parts = np.zeros((chunks, c2.shape[0], 2))
-        for c in prange(chunks):
-            lo, hi = _chunk_bounds(m, chunks, c)
-            _signed_direction_sums_range(F, vdir, frames, phi, degen, signs, lo, hi, parts[c])
-        signs = sum_parts(parts)
-    return _unit_vertex_directions(signs, ref, frames)
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def half_edge_adjacency(F, start, dest, half):
-    """Group the half-edges by source vertex (counting sort, stable in half-edge order).
-
-    Half-edge ``h = 3t + k`` runs ``x_{k+1} → x_{k+2}`` of face t. Fills
-    ``start`` (n + 1,, zeros on entry): the half-edges leaving vertex s are
-    ``start[s]:start[s + 1]``; ``dest`` (3m,): their end vertices; ``half``
-    (3m,): their indices h. The caller picks the integer type of ``dest`` and
-    ``half`` (int32 halves the memory of the largest arrays of the pass)."""
-    m = F.shape[0]
-    n = start.shape[0] - 1
-    for t in range(m):
-        for k in range(3):
-            start[F[t, (k + 1) % 3] + 1] += 1
-    for p in range(n):
-        start[p + 1] += start[p]
-    fill = start[:-1].copy()
-    for t in range(m):
-        for k in range(3):
-            s = F[t, (k + 1) % 3]
-            j = fill[s]
-            fill[s] += 1
-            dest[j] = F[t, (k + 2) % 3]
-            half[j] = 3 * t + k
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _dihedral_arguments_range(V, F, fn, degen, start, dest, half, lo, hi, offset, y, x):
-    """Faces lo:hi of :func:`dihedral_arguments`; half-edge h is stored at ``h − 3·offset``."""
-    for t in range(lo, hi):
-        for k in range(3):
-            h = 3 * (t - offset) + k
-            # unused half-edge: atan2(0, 1) = 0, it adds nothing
-            y[h] = 0.0
-            x[h] = 1.0
+    An edge s–d is used when the half-edge s → d occurs exactly once, d → s
+    exactly once, and neither face is degenerate; then both half-edges' slots
+    get ``y = (n1 × n2)·e``, ``x = (n1·n2)|e|`` with face 1 the face of s → d
+    (s < d) and e = d − s (β > 0 on convex edges). Every other slot gets
+    ``(0, 1)``, i.e. β = 0 (the caller fills every slot with it first). Vertices
+    lo:hi write the edges to their larger neighbours; no slot is written twice, so
+    vertex ranges may run concurrently. ``β`` is evaluated by numpy's SIMD
+    ``arctan2``."""
+    for s in range(lo, hi):
+        for j in range(start[s], start[s + 1]):
+            d = dest[j]
+            if d <= s:
+                continue  # each edge once, from its half-edge s -> d with s < d
+            t = corner[j] // 3
             if degen[t]:
                 continue
-            s = F[t, (k + 1) % 3]
-            d = F[t, (k + 2) % 3]
-            if s >= d:
-                continue  # each edge once, from its half-edge s -> d with s < d
             mult = 0
-            for j in range(start[s], start[s + 1]):
-                if dest[j] == d:
+            for i in range(start[s], start[s + 1]):
+                if dest[i] == d:
                     mult += 1
             if mult != 1:
                 continue
             twin = -1
             count = 0
-            for j in range(start[d], start[d + 1]):
-                if dest[j] == s:
-                    twin = half[j]
+            for i in range(start[d], start[d + 1]):
+                if dest[i] == s:
+                    twin = i
                     count += 1
             if count != 1:
                 continue  # boundary, non-manifold or inconsistently oriented edge
-            t2 = twin // 3
+            t2 = corner[twin] // 3
             if degen[t2]:
                 continue
             ex = V[d, 0] - V[s, 0]
@@ -763,83 +603,36 @@ def _dihedral_arguments_range(V, F, fn, degen, start, dest, half, lo, hi, offset
             cy = fn[t, 2] * fn[t2, 0] - fn[t, 0] * fn[t2, 2]
             cz = fn[t, 0] * fn[t2, 1] - fn[t, 1] * fn[t2, 0]
             cosine = fn[t, 0] * fn[t2, 0] + fn[t, 1] * fn[t2, 1] + fn[t, 2] * fn[t2, 2]
-            y[h] = cx * ex + cy * ey + cz * ez
-            x[h] = cosine * length
+            yy = cx * ex + cy * ey + cz * ez
+            xx = cosine * length
+            y[j] = yy
+            x[j] = xx
+            y[twin] = yy
+            x[twin] = xx
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def dihedral_arguments(V, F, fn, degen, start, dest, half, lo, hi):
-    """Arguments ``(y, x)`` (3·(hi − lo),) of the dihedral angles ``β = atan2(y, x)`` of the
-    half-edges of faces lo:hi.
-
-    An edge is used when each direction occurs exactly once; it is stored at
-    its half-edge s → d with s < d: ``y = (n1 × n2)·e``, ``x = (n1·n2)|e|``,
-    e the edge as face 1 traverses it (β > 0 on convex edges). Every other
-    half-edge gets ``(0, 1)``, i.e. β = 0. ``β`` is evaluated by numpy's SIMD
-    ``arctan2`` (≈ 7× a scalar ``math.atan2`` loop here)."""
-    y = np.empty(3 * (hi - lo))
-    x = np.empty(3 * (hi - lo))
-    _dihedral_arguments_range(V, F, fn, degen, start, dest, half, lo, hi, lo, y, x)
-    return y, x
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
-def dihedral_arguments_parallel(V, F, fn, degen, start, dest, half, lo, hi, chunks):
-    """:func:`dihedral_arguments` over ``chunks`` face ranges in parallel."""
-    y = np.empty(3 * (hi - lo))
-    x = np.empty(3 * (hi - lo))
-    for c in prange(chunks):
-        a, b = _chunk_bounds(hi - lo, chunks, c)
-        _dihedral_arguments_range(V, F, fn, degen, start, dest, half, lo + a, lo + b, lo, y, x)
-    return y, x
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _dihedral_sums_range(V, F, degen, beta, lo, hi, offset, acc):
-    """Faces lo:hi: add ``|pq| β_pq`` of each half-edge s → d with s < d to both ends
-    (β of half-edge h at ``h − 3·offset``)."""
-    for t in range(lo, hi):
-        if degen[t]:
-            continue
-        for k in range(3):
-            s = F[t, (k + 1) % 3]
-            d = F[t, (k + 2) % 3]
-            if s >= d:
-                continue
-            ex = V[d, 0] - V[s, 0]
-            ey = V[d, 1] - V[s, 1]
-            ez = V[d, 2] - V[s, 2]
-            # an unused edge has β = 0 and adds +0.0, which leaves every sum unchanged
-            value = math.sqrt(ex * ex + ey * ey + ez * ez) * beta[3 * (t - offset) + k]
-            acc[s, 0] += value
-            acc[d, 0] += value
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def add_dihedral_sums(V, F, degen, beta, lo, hi, acc):
-    """Add ``Σ |pq| β_pq`` of the faces lo:hi to ``acc`` (n, 1) in place (``beta`` from
-    :func:`dihedral_arguments` of the same faces)."""
-    _dihedral_sums_range(V, F, degen, beta, lo, hi, lo, acc)
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
-def add_dihedral_sums_parallel(V, F, degen, beta, lo, hi, parts):
-    """:func:`add_dihedral_sums` into per-chunk sums ``parts`` (chunks, n, 1), in place."""
-    chunks = parts.shape[0]
-    for c in prange(chunks):
-        a, b = _chunk_bounds(hi - lo, chunks, c)
-        _dihedral_sums_range(V, F, degen, beta, lo + a, lo + b, lo, parts[c])
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def dihedral_sums(V, start, dest, beta, lo, hi, out):
+    """Write ``Σ |pq| β_pq`` over the half-edges leaving each vertex p of lo:hi to ``out``
+    (n,) (an unused slot has β = 0 and adds +0.0, which leaves the sum unchanged)."""
+    for p in range(lo, hi):
+        total = 0.0
+        for j in range(start[p], start[p + 1]):
+            d = dest[j]
+            ex = V[d, 0] - V[p, 0]
+            ey = V[d, 1] - V[p, 1]
+            ez = V[d, 2] - V[p, 2]
+            total += math.sqrt(ex * ex + ey * ey + ez * ez) * beta[j]
+        out[p] = total
 
 
 # no fastmath: the same roundings as numpy's ``H * H - G`` (no FMA) and ``np.maximum``
-@njit(cache=True, error_model="numpy")
-def principal_from_mean_gaussian(H, G):
-    """``(k1, k2) = H ± sqrt(max(H² − G, 0))`` (Eq. 20) in one pass, bit-identical to
+@njit(cache=True, nogil=True, error_model="numpy")
+def principal_from_mean_gaussian(H, G, k1, k2):
+    """Write ``(k1, k2) = H ± sqrt(max(H² − G, 0))`` (Eq. 20) in one pass, bit-identical to
     :func:`lesioncurv.curvature.derived.principal_curvatures` (which takes six numpy
     passes and as many temporaries); NaN propagates as in ``np.maximum``."""
     n = H.shape[0]
-    k1 = np.empty(n)
-    k2 = np.empty(n)
     for p in range(n):
         h = H[p]
         d = h * h - G[p]
@@ -848,4 +641,3 @@ def principal_from_mean_gaussian(H, G):
         root = math.sqrt(d)
         k1[p] = h + root
         k2[p] = h - root
-    return k1, k2

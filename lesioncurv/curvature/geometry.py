@@ -15,9 +15,15 @@ previous one), and ``N_t = E_1 × E_2 = (b − a) × (c − a)``.
 
 from __future__ import annotations
 
+import contextlib
+import math
+import os
+import threading
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import cached_property
 
-import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -27,11 +33,15 @@ from lesioncurv.errors import MeshError
 __all__ = [
     "DEGENERATE_TOLERANCE",
     "NORMAL_RULES",
-    "PARALLEL_MIN_FACES",
+    "SPLIT_MIN_FACES",
+    "WORKSPACE_LIMIT",
     "MeshGeometry",
+    "Workspace",
+    "clear_workspaces",
+    "get_num_threads",
     "mesh_geometry",
-    "parallel_chunks",
     "scatter_to_vertices",
+    "set_num_threads",
     "validate_mesh",
 ]
 
@@ -43,31 +53,160 @@ NORMAL_RULES = ("tip", "angle", "area", "max")
 #: corners coincide. See docs/methods.md, "Degenerate meshes".
 DEGENERATE_TOLERANCE = 1e-12
 
-# faces per block of the projected-angle passes (atan2 arguments ≈ 3.5 MiB, kept in cache)
-_BLOCK = 65536
-#: Meshes with at least this many faces run the parallel kernels when numba has
-#: more than one thread; ``None`` (the default) keeps every mesh on the serial
-#: kernels. Measured on the shared 2-core development machine (load 5–7), the
-#: parallel path was slower at every size, and libgomp's spinning threads slowed
-#: the serial calls after it (docs/methods.md, "Implementation and speed"). With
-#: idle cores, set it, e.g. ``geometry.PARALLEL_MIN_FACES = 200_000`` (a value
-#: not tuned here: this machine had no idle cores to measure on).
-PARALLEL_MIN_FACES: int | None = None
+# faces per block of the arctangent passes: the block's atan2 arguments and
+# angles (a few (BLOCK, 3) float64 buffers) stay in the core's cache between
+# the compiled pass that writes them, numpy's arctan2 and the pass that reads them
+BLOCK = 16384
 
-# at most this many per-chunk vertex accumulators (extra memory grows with the count)
-_MAX_CHUNKS = 8
+#: Meshes with at least this many faces are processed as two halves (of the
+#: faces, and of the vertices for the vertex passes), each half with its own
+#: per-vertex sums, added in a fixed order. The halves run on two threads when
+#: :func:`get_num_threads` allows; the split depends on the mesh only, so the
+#: values are the same bits whatever the number of threads.
+SPLIT_MIN_FACES = 100_000
+
+_threads: int | None = None
+_pool: tuple[int, ThreadPoolExecutor] | None = None
 
 
-def parallel_chunks(n_faces: int) -> int:
-    """Return the number of face chunks the kernels run in parallel; 1 means the serial kernels.
+def get_num_threads() -> int:
+    """Return the number of threads the curvature engine uses (1 or 2).
 
-    ``min(numba.get_num_threads(), 8)`` for meshes of at least
-    :data:`PARALLEL_MIN_FACES` faces (if set), else 1. A caller pins the engine
-    to one thread with ``numba.set_num_threads(1)`` or ``NUMBA_NUM_THREADS=1``.
+    The default is 2 when the process may run on at least two CPUs, unless the
+    environment variable ``LESIONCURV_THREADS`` says otherwise;
+    :func:`set_num_threads` overrides both. The batch runner sets 1 in its
+    workers when it runs several of them.
     """
-    if PARALLEL_MIN_FACES is None or n_faces < PARALLEL_MIN_FACES:
-        return 1
-    return max(1, min(numba.get_num_threads(), _MAX_CHUNKS))
+    global _threads
+    if _threads is None:
+        try:
+            cpus = len(os.sched_getaffinity(0))
+        except AttributeError:  # pragma: no cover - not Linux
+            cpus = os.cpu_count() or 1
+        setting = os.environ.get("LESIONCURV_THREADS", "").strip()
+        try:
+            wanted = int(setting) if setting else cpus
+        except ValueError:
+            wanted = 1
+        _threads = 2 if wanted >= 2 and cpus >= 2 else 1
+    return _threads
+
+
+def set_num_threads(threads: int) -> None:
+    """Set the number of threads of the curvature engine: 1 (serial) or 2.
+
+    Values do not depend on it (see :data:`SPLIT_MIN_FACES`), only speed.
+    """
+    global _threads
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise ValueError(f"threads must be a positive integer, got {threads!r}")
+    _threads = min(int(threads), 2)
+
+
+def split_ranges(size: int, n_faces: int) -> list[tuple[int, int]]:
+    """Return the ranges ``[(lo, hi), ...]`` that split ``range(size)``: two halves when the
+    mesh has at least :data:`SPLIT_MIN_FACES` faces, else the whole range."""
+    if n_faces < SPLIT_MIN_FACES or size < 2:
+        return [(0, size)]
+    return [(0, size // 2), (size // 2, size)]
+
+
+def run_split(task: Callable[[int, int, int], None], ranges: list[tuple[int, int]]) -> None:
+    """Call ``task(index, lo, hi)`` for every range, on two threads when allowed.
+
+    The kernels release the GIL (``nogil``) and so does numpy's ``arctan2``.
+    """
+    global _pool
+    if len(ranges) == 1 or get_num_threads() == 1:
+        for index, (lo, hi) in enumerate(ranges):
+            task(index, lo, hi)
+        return
+    if _pool is None or _pool[0] != os.getpid():  # a forked child gets its own pool
+        _pool = (os.getpid(), ThreadPoolExecutor(max_workers=1, thread_name_prefix="lesioncurv"))
+    futures = [_pool[1].submit(task, i, lo, hi) for i, (lo, hi) in enumerate(ranges[1:], 1)]
+    task(0, *ranges[0])
+    for future in futures:
+        future.result()
+
+
+#: Bytes of scratch arrays an engine call may keep for the next call (see
+#: :class:`Workspace`); a call that needed more frees its scratch on return.
+WORKSPACE_LIMIT = 1 << 30
+
+_free_workspaces: list[Workspace] = []
+_workspace_lock = threading.Lock()
+
+
+class Workspace:
+    """Scratch arrays of one engine call, kept for the next call.
+
+    :func:`lesioncurv.curvature.curvatures` needs about 250 bytes of
+    per-call scratch per face (per-vertex sums, face directions, the corner
+    adjacency, dihedral-angle arguments). Freshly mapped memory costs a
+    first-touch page fault per page, and glibc returns large freed blocks to
+    the kernel, so allocating it anew on every call cost 0.05–0.6 s of system
+    time at 1M faces (more than VTK's whole call, and the most variable part of
+    the time). The engine therefore keeps its scratch between calls, up to
+    :data:`WORKSPACE_LIMIT` bytes; :func:`clear_workspaces` frees it. Scratch
+    never leaves the engine: every array a function returns is fresh.
+    """
+
+    def __init__(self) -> None:
+        self._arrays: dict[str, np.ndarray] = {}
+
+    def array(
+        self, name: str, shape: tuple[int, ...], dtype: type = np.float64, *, zero: bool = False
+    ) -> np.ndarray:
+        """Return the scratch array ``name`` viewed as ``shape`` (contents undefined unless
+        ``zero``), growing its buffer when it is too small."""
+        size = math.prod(shape)
+        buffer = self._arrays.get(name)
+        if buffer is None or buffer.dtype != dtype or buffer.size < size:
+            buffer = np.empty(size, dtype=dtype)
+            self._arrays[name] = buffer
+        view = buffer[:size].reshape(shape)
+        if zero:
+            view.fill(0)
+        return view
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held."""
+        return sum(a.nbytes for a in self._arrays.values())
+
+
+@contextlib.contextmanager
+def workspace() -> Iterator[Workspace]:
+    """Lend a :class:`Workspace` for one call (each concurrent caller gets its own)."""
+    with _workspace_lock:
+        lent = _free_workspaces.pop() if _free_workspaces else Workspace()
+    try:
+        yield lent
+    finally:
+        if lent.nbytes <= WORKSPACE_LIMIT:
+            with _workspace_lock:
+                if len(_free_workspaces) < 2:
+                    _free_workspaces.append(lent)
+
+
+def clear_workspaces() -> None:
+    """Free the scratch arrays the engine keeps between calls."""
+    with _workspace_lock:
+        _free_workspaces.clear()
+
+
+def add_parts(parts: list[np.ndarray]) -> np.ndarray:
+    """Return ``parts[0]`` with the other halves' sums added, in order (in place; the rows
+    split in two halves on two threads when allowed)."""
+    if len(parts) == 1:
+        return parts[0]
+
+    def add(index: int, lo: int, hi: int) -> None:
+        for part in parts[1:]:
+            parts[0][lo:hi] += part[lo:hi]
+
+    run_split(add, split_ranges(parts[0].shape[0], SPLIT_MIN_FACES))
+    return parts[0]
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,8 +217,9 @@ class MeshGeometry:
     with column ``k`` the corner at ``faces[:, k]``; per-vertex arrays have
     length ``n``. Degenerate faces (see :data:`DEGENERATE_TOLERANCE`) have a
     zero unit normal, zero cotangents and zero mixed area, and carry no weight
-    in any transfer. Derived arrays (``face_areas``, ``cotangents``, ``edges``,
-    ...) are properties computed on demand.
+    in any transfer. Derived arrays (``corner_dots``, ``tip_angles``,
+    ``face_areas``, ``cotangents``, ``edges``, ...) are properties computed on
+    demand.
     """
 
     vertices: np.ndarray
@@ -92,10 +232,6 @@ class MeshGeometry:
     """(m, 3) unit ``n_t``; zero on degenerate faces."""
     degenerate: np.ndarray
     """(m,) bool, True for degenerate faces."""
-    corner_dots: np.ndarray
-    """(m, 3) dot product of the two edges leaving each corner (``2A_t·cot φ_tp``)."""
-    tip_angles: np.ndarray
-    """(m, 3) tip angle ``φ_tp`` in [0, π] (paper Fig. 2)."""
     vertex_normals: np.ndarray
     """(n, 3) unit vertex normals ``n_p`` by the chosen rule."""
     projected_tip_angles: np.ndarray
@@ -118,6 +254,18 @@ class MeshGeometry:
     """The vertex normal rule used."""
     normal_iterations: int
     """Refinements of the tip-angle normal applied (0 unless the rule is ``tip``)."""
+
+    @cached_property
+    def corner_dots(self) -> np.ndarray:
+        """(m, 3) dot product of the two edges leaving each corner (``2A_t·cot φ_tp``;
+        computed on first use: the kernels recompute it per face instead of storing it)."""
+        return _k.corner_dots(self.vertices, self.faces)
+
+    @cached_property
+    def tip_angles(self) -> np.ndarray:
+        """(m, 3) tip angle ``φ_tp = atan2(2A_t, dots)`` in [0, π] (paper Fig. 2; computed on
+        first use, the same values :func:`mesh_geometry` summed)."""
+        return np.arctan2(self.double_face_areas[:, None], self.corner_dots)
 
     @property
     def face_areas(self) -> np.ndarray:
@@ -261,111 +409,137 @@ def mesh_geometry(
     ValueError
         On an unknown normal rule or a negative ``normal_iterations``.
     """
+    check_normal_options(normals, normal_iterations)
+    return _mesh_geometry(vertices, faces, normals, int(normal_iterations), None)
+
+
+def check_normal_options(normals: str, normal_iterations: object) -> None:
+    """Raise ValueError on an unknown normal rule or a bad ``normal_iterations``."""
     if normals not in NORMAL_RULES:
         raise ValueError(f"normals must be one of {NORMAL_RULES}, got {normals!r}")
     if isinstance(normal_iterations, bool) or not isinstance(normal_iterations, (int, np.integer)):
         raise ValueError(f"normal_iterations must be an integer >= 0, got {normal_iterations!r}")
     if normal_iterations < 0:
         raise ValueError(f"normal_iterations must be >= 0, got {normal_iterations}")
+
+
+def _mesh_geometry(
+    vertices: object, faces: object, normals: str, normal_iterations: int, scratch: Workspace | None
+) -> MeshGeometry:
+    """:func:`mesh_geometry` (options checked by the caller). With ``scratch``, the per-face
+    arrays of the result live in it (for a geometry private to one engine call); the
+    per-vertex ones are always fresh (:func:`curvatures` returns some of them)."""
     v, f = validate_mesh(vertices, faces)
     rule = {"tip": _k.RULE_ANGLE, "angle": _k.RULE_ANGLE, "area": _k.RULE_AREA, "max": _k.RULE_MAX}
     n = v.shape[0]
-    chunks = parallel_chunks(f.shape[0])
-    parallel = chunks > 1
-    (
-        double_area,
-        corner_dots,
-        face_normals,
-        degenerate,
-        vertex_areas,
-        mixed,
-        normal_sum,
-    ) = (
-        _k.face_basics_parallel(v, f, DEGENERATE_TOLERANCE, rule[normals], chunks)
-        if parallel
-        else _k.face_basics(v, f, DEGENERATE_TOLERANCE, rule[normals])
-    )
     m = f.shape[0]
-    want_normals = normals in ("tip", "angle")
+    want_angle_normals = normals in ("tip", "angle")
+    ranges = split_ranges(m, m)
+    vertex_ranges = split_ranges(n, m)
+    # every large array comes from numpy (huge-page advice; see _kernels); the
+    # scratch ones from the call's workspace, when there is one
+    work = scratch if scratch is not None else Workspace()
+    face_arrays = work if scratch is not None else Workspace()
+    double_area = face_arrays.array("double_area", (m,))
+    face_normals = face_arrays.array("face_normals", (m, 3))
+    degenerate = face_arrays.array("degenerate", (m,), np.bool_)
+    phi_p = face_arrays.array("projected_tip_angles", (m, 3))
+    solid_angles = face_arrays.array("solid_angles", (m,))
+    # per split: its own per-vertex sums and cache-sized block buffers
+    sums = [
+        work.array(f"sums{i}", (n, _k.GEOMETRY_CHANNELS), zero=True) for i in range(len(ranges))
+    ]
+    buffers = [
+        tuple(
+            work.array(f"block{i}_{j}", shape)
+            for j, shape in enumerate(((BLOCK, 3), (BLOCK, 3), (BLOCK,), (BLOCK,)))
+        )
+        for i in range(len(ranges))
+    ]
 
-    def add_sums(angles: np.ndarray, lo: int, hi: int, parts: np.ndarray) -> None:
-        # per-vertex angle sums of faces lo:hi, right after their angles (still in cache)
-        if parallel:
-            _k.add_angle_sums_parallel(f, angles, face_normals, degenerate, lo, hi, parts)
-        else:
-            _k.add_angle_sums(f, angles, face_normals, degenerate, lo, hi, parts[0])
+    def basics(index: int, first: int, last: int) -> None:
+        block_a, block_b = buffers[index][:2]
+        for lo in range(first, last, BLOCK):
+            hi = min(lo + BLOCK, last)
+            dots, tip = block_a[: hi - lo], block_b[: hi - lo]
+            _k.face_basics(
+                v, f, DEGENERATE_TOLERANCE, rule[normals], lo, hi,
+                double_area, face_normals, degenerate, dots, sums[index],
+            )  # fmt: skip
+            np.arctan2(double_area[lo:hi, None], dots, out=tip)
+            _k.add_tip_sums(
+                f, tip, face_normals, degenerate, lo, hi, want_angle_normals, sums[index]
+            )
 
-    def total(parts: np.ndarray) -> np.ndarray:
-        return _k.sum_parts(parts) if parallel else parts[0]
+    run_split(basics, ranges)
+    total = add_parts(sums)
+    # the per-vertex results are rows of one block: one large allocation (huge-page
+    # advice) instead of five of 8n bytes each (4 MB at 500k vertices: below numpy's
+    # 4 MiB threshold, so each would take ~1000 first-touch page faults per call)
+    per_vertex = np.empty((5, n))
+    vertex_areas, mixed, tip_sums, projected_sums, valid_projected_sums = per_vertex
+    per_vertex[:3] = total[:, :3].T
+    has_face = total[:, 3] > 0.0  # a non-degenerate face has all tip angles > 0
 
-    def projected_arguments(block: slice, solid: bool) -> tuple[np.ndarray, ...]:
-        args = (v, f[block], double_area[block], corner_dots[block], degenerate[block], vn, solid)
-        if parallel:
-            return _k.projected_angle_arguments_parallel(*args, chunks)
-        return _k.projected_angle_arguments(*args)
-
-    # numpy's arctan2 is SIMD-vectorised (several times faster than a scalar loop);
-    # all blocked passes: serial, one running sum; parallel, one sum per chunk
-    tip = np.empty((m, 3))
-    parts = np.zeros((chunks, n, 5 if want_normals else 2))
-    for lo in range(0, m, _BLOCK):
-        block = slice(lo, lo + _BLOCK)
-        np.arctan2(double_area[block, None], corner_dots[block], out=tip[block])
-        add_sums(tip, lo, min(lo + _BLOCK, m), parts)
-    tip_sums, valid_tip_sums, angle_normal_sum = _k.split_angle_sums(total(parts))
-    has_face = valid_tip_sums > 0.0  # a non-degenerate face has all tip angles > 0
-    if want_normals:
-        normal_sum = angle_normal_sum
-
-    def unit(vectors: np.ndarray) -> np.ndarray:
+    def unit(vectors: np.ndarray, out: np.ndarray) -> np.ndarray:
         # a zero sum (faces that cancel, or no face) takes the first face's normal
         fallback = np.zeros((0, 3))
         if _k.has_zero_rows(vectors):
             fallback = _k.first_face_normals(f, face_normals, degenerate, n)
-        return _k.normalise(vectors, fallback)
+        run_split(lambda i, lo, hi: _k.normalise(vectors, fallback, lo, hi, out), vertex_ranges)
+        return out
 
-    vn = unit(normal_sum)
+    vn = unit(np.ascontiguousarray(total[:, 4:]), np.empty((n, 3)))
+    # the normal and angle sums below reuse the buffers of these sums (done with)
     iterations = int(normal_iterations) if normals == "tip" else 0
+    normal_sums = [work.array(f"sums{i}", (n, 3)) for i in range(len(ranges))]
+
+    def refine(index: int, first: int, last: int) -> None:
+        # the angles of a block are not kept: only their normal sums are needed
+        y_all, x_all, num, den = buffers[index]
+        normal_sums[index][:] = 0.0
+        for lo in range(first, last, BLOCK):
+            hi = min(lo + BLOCK, last)
+            y, x = y_all[: hi - lo], x_all[: hi - lo]
+            _k.projected_angle_arguments(
+                v, f, double_area, degenerate, vn, lo, hi, False, y, x, num, den
+            )
+            np.arctan2(y, x, out=y)
+            _k.add_angle_normals(f, y, face_normals, degenerate, lo, hi, normal_sums[index])
+
     for _ in range(iterations):
-        # in blocks of faces, so that the atan2 arguments stay in cache (the
-        # angles themselves are not kept: only their normal sums are needed);
-        # the serial path has one running sum, the parallel one a sum per chunk
-        parts = np.zeros((chunks, n, 3))
-        for lo in range(0, m, _BLOCK):
-            block = slice(lo, lo + _BLOCK)
-            y, x, _, _ = projected_arguments(block, False)
-            block_args = (f[block], np.arctan2(y, x), face_normals[block], degenerate[block])
-            if parallel:
-                _k.add_angle_normals_parallel(*block_args, parts)
-            else:
-                _k.add_angle_normals(*block_args, parts[0])
-        vn = unit(total(parts))
-    phi_p = np.empty((m, 3))
-    solid_angles = np.empty(m)
-    parts = np.zeros((chunks, n, 2))
-    for lo in range(0, m, _BLOCK):
-        block = slice(lo, lo + _BLOCK)
-        y, x, num, den = projected_arguments(block, True)
-        np.arctan2(y, x, out=phi_p[block])
-        np.arctan2(num, den, out=solid_angles[block])
-        add_sums(phi_p, lo, min(lo + _BLOCK, m), parts)
-    solid_angles *= 2.0
-    solid_angles[degenerate] = 0.0
-    phi_sums, valid_sums, _ = _k.split_angle_sums(total(parts))
+        run_split(refine, ranges)
+        unit(add_parts(normal_sums), vn)
+    angle_sums = [work.array(f"sums{i}", (n, 2), zero=True) for i in range(len(ranges))]
+
+    def final(index: int, first: int, last: int) -> None:
+        y_all, x_all, num_all, den_all = buffers[index]
+        for lo in range(first, last, BLOCK):
+            hi = min(lo + BLOCK, last)
+            y, x = y_all[: hi - lo], x_all[: hi - lo]
+            num, den = num_all[: hi - lo], den_all[: hi - lo]
+            _k.projected_angle_arguments(
+                v, f, double_area, degenerate, vn, lo, hi, True, y, x, num, den
+            )
+            np.arctan2(y, x, out=phi_p[lo:hi])
+            np.arctan2(num, den, out=solid_angles[lo:hi])
+            _k.add_angle_sums(f, phi_p, degenerate, lo, hi, angle_sums[index])
+        solid_angles[first:last] *= 2.0
+
+    run_split(final, ranges)
+    per_vertex[3:] = add_parts(angle_sums).T
     return MeshGeometry(
         vertices=v,
         faces=f,
         double_face_areas=double_area,
         face_normals=face_normals,
         degenerate=degenerate,
-        corner_dots=corner_dots,
-        tip_angles=tip,
         vertex_normals=vn,
         projected_tip_angles=phi_p,
         solid_angles=solid_angles,
         tip_angle_sums=tip_sums,
-        projected_tip_angle_sums=phi_sums,
-        valid_projected_tip_angle_sums=valid_sums,
+        projected_tip_angle_sums=projected_sums,
+        valid_projected_tip_angle_sums=valid_projected_sums,
         vertex_areas=vertex_areas,
         mixed_areas=mixed,
         has_face=has_face,

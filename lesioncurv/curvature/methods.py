@@ -15,10 +15,15 @@ import numpy as np
 from lesioncurv.curvature import _kernels as _k
 from lesioncurv.curvature.derived import principal_curvatures
 from lesioncurv.curvature.geometry import (
-    _BLOCK,
     MeshGeometry,
+    Workspace,
+    _mesh_geometry,
+    add_parts,
+    check_normal_options,
     mesh_geometry,
-    parallel_chunks,
+    run_split,
+    split_ranges,
+    workspace,
 )
 
 __all__ = ["METHODS", "WEIGHTINGS", "curvatures", "face_curvatures"]
@@ -34,7 +39,10 @@ WEIGHTINGS = ("paper", "area")
 
 
 def _run_kernel(
-    geom: MeshGeometry, weighting: str, face_values: bool = False
+    geom: MeshGeometry,
+    weighting: str,
+    face_values: bool = False,
+    scratch: Workspace | None = None,
 ) -> dict[str, np.ndarray]:
     """Run the one-pass face kernel: per-vertex transfer sums, the face directions v_t and,
     if ``face_values``, the per-face H_t and G_t (else those are empty: :func:`curvatures`
@@ -43,108 +51,127 @@ def _run_kernel(
     Transfer weights (Eq. 10) are ``φ'_tp`` (``"paper"``) or ``φ'_tp·A_t``
     (``"area"``), zero on degenerate faces. Where a vertex's non-degenerate
     ``φ'`` all vanish (its normal lies in every face plane, a pathological
-    umbrella) the plain tip angles stand in (docs/methods.md).
+    umbrella) the plain tip angles stand in (docs/methods.md). With ``scratch``
+    the face directions and sums live in it (valid until its next use).
     """
+    m = geom.n_faces
+    work = scratch if scratch is not None else Workspace()
     use_tip = (geom.valid_projected_tip_angle_sums <= 0.0) & geom.has_face
-    frames = _k.tangent_frames(geom.vertex_normals)
-    args = (
-        geom.vertices,
-        geom.faces,
-        geom.double_face_areas,
-        geom.face_normals,
-        geom.corner_dots,
-        geom.projected_tip_angles,
-        geom.tip_angles,
-        geom.degenerate,
-        geom.vertex_normals,
-        frames,
-        geom.solid_angles,
-        use_tip,
-        weighting == "area",
-        face_values,
-    )
-    chunks = parallel_chunks(geom.n_faces)
-    if chunks > 1:
-        H, G, vdir, acc = _k.face_and_vertex_curvatures_parallel(*args, chunks)
-    else:
-        H, G, vdir, acc = _k.face_and_vertex_curvatures(*args)
+    H = np.empty(m if face_values else 0)
+    G = np.empty(m if face_values else 0)
+    direction = work.array("face_directions", (m, 3))
+    ranges = split_ranges(m, m)
+    parts = [
+        work.array(f"curvature_sums{i}", (geom.n_vertices, _k.CURVATURE_CHANNELS), zero=True)
+        for i in range(len(ranges))
+    ]
+
+    def face_pass(index: int, lo: int, hi: int) -> None:
+        _k.face_and_vertex_curvatures(
+            geom.vertices, geom.faces, geom.double_face_areas, geom.face_normals,
+            geom.projected_tip_angles, geom.degenerate, geom.vertex_normals, geom.solid_angles,
+            use_tip, weighting == "area", face_values, lo, hi, H, G, direction, parts[index],
+        )  # fmt: skip
+
+    run_split(face_pass, ranges)
+    acc = add_parts(parts)
     return {
         "H": H,
         "G": G,
-        "omega": geom.solid_angles,
-        "direction": vdir,
+        "direction": direction,
         "w_sum": acc[:, 0],
         "H_num": acc[:, 1],
         "G_num": acc[:, 2],
         "b_num": acc[:, 3],
         "b_den": acc[:, 4],
         "lb_num": acc[:, 5],
-        "c2": np.ascontiguousarray(acc[:, 6]),
-        "s2": np.ascontiguousarray(acc[:, 7]),
-        "frames": frames,
     }
 
 
-def _divide(num: np.ndarray, den: np.ndarray) -> np.ndarray:
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return num / den
+def _corner_adjacency(
+    geom: MeshGeometry, scratch: Workspace
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return ``(start, corner, dest)``: the corners of vertex p are the slots
+    ``start[p]:start[p + 1]`` of ``corner`` (their indices 3t + k) and ``dest`` (the far
+    ends of their half-edges), in face order (see
+    :func:`lesioncurv.curvature._kernels.fill_corners`)."""
+    m, n = geom.n_faces, geom.n_vertices
+    # int32 where it fits: the adjacency is the largest memory of the vertex passes
+    index_type = np.int32 if 3 * m < np.iinfo(np.int32).max else np.int64
+    corner = scratch.array("corner", (3 * m,), index_type)
+    dest = scratch.array("dest", (3 * m,), index_type)
+    ranges = split_ranges(m, m)
+    # each half of the faces counts its corners per vertex; the second half's
+    # corners of a vertex go after the first half's, so the order is the serial one
+    counts = [
+        scratch.array(f"counts{i}", (n + 1,), np.int64, zero=True) for i in range(len(ranges))
+    ]
+    run_split(lambda i, lo, hi: _k.count_corners(geom.faces, lo, hi, counts[i]), ranges)
+    start = np.cumsum(add_parts([c.copy() for c in counts]))
+    fills = [start[:-1].copy()]
+    for part in counts[:-1]:
+        fills.append(fills[-1] + part[1:])
+    run_split(lambda i, lo, hi: _k.fill_corners(geom.faces, lo, hi, fills[i], corner, dest), ranges)
+    return start, corner, dest
 
 
-def _vertex_directions(geom: MeshGeometry, q: dict[str, np.ndarray]) -> np.ndarray:
+def _vertex_directions(
+    geom: MeshGeometry, face_directions: np.ndarray, adjacency: tuple[np.ndarray, ...]
+) -> np.ndarray:
     """Return v_p (n, 3): the sign-coherent φ'-weighted sum of v_t, projected (Eq. 22).
 
-    The argmax over signs is found without a per-vertex search: the reference
+    The argmax over signs is found without a search: the reference
     orientation is the φ'-weighted doubled-angle mean of the projected
     ``v_t``; each ``v_t`` is signed to agree with it; then one pass
     ``s_t = sign(v_t · v̂_p)`` (which never decreases ``|v̂_p|``; its fixed
     points are the local maxima of Eq. 22). See docs/methods.md.
     """
-    args = (
-        geom.faces,
-        q["direction"],
-        geom.projected_tip_angles,
-        geom.degenerate,
-        q["c2"],
-        q["s2"],
-        q["frames"],
-    )
-    chunks = parallel_chunks(geom.n_faces)
-    if chunks > 1:
-        return _k.vertex_directions_parallel(*args, chunks)
-    return _k.vertex_directions(*args)
+    start, corner, _ = adjacency
+    out = np.empty((geom.n_vertices, 3))
+
+    def vertex_pass(index: int, lo: int, hi: int) -> None:
+        _k.vertex_directions(
+            start, corner, face_directions, geom.projected_tip_angles, geom.degenerate,
+            geom.vertex_normals, lo, hi, out,
+        )  # fmt: skip
+
+    run_split(vertex_pass, split_ranges(geom.n_vertices, geom.n_faces))
+    return out
 
 
-def _concentrated_mean(geom: MeshGeometry) -> np.ndarray:
-    """Return the dihedral-angle (concentrated) mean curvature (Eqs. 14–17 as SPEC reads them).
+def _concentrated_mean(
+    geom: MeshGeometry, adjacency: tuple[np.ndarray, ...], out: np.ndarray, scratch: Workspace
+) -> np.ndarray:
+    """Write the dihedral-angle (concentrated) mean curvature to ``out`` (Eqs. 14–17 as SPEC
+    reads them) and return it.
 
     ``H_p = Σ_{edges pq} |pq| β_pq / (4 A'_p)``, ``β`` the signed angle between
     the two face normals, positive on convex edges; boundary, non-manifold and
     inconsistently oriented edges contribute nothing.
     """
-    v, f, fn, degenerate = geom.vertices, geom.faces, geom.face_normals, geom.degenerate
-    m = geom.n_faces
-    # int32 half-edge indices where they fit: the adjacency is the largest memory of this pass
-    index_type = np.int32 if 3 * m < np.iinfo(np.int32).max else np.int64
-    start = np.zeros(geom.n_vertices + 1, dtype=np.int64)
-    dest = np.empty(3 * m, dtype=index_type)
-    half = np.empty(3 * m, dtype=index_type)
-    _k.half_edge_adjacency(f, start, dest, half)
-    chunks = parallel_chunks(m)
-    # serial: one running sum; parallel: one per chunk, kept across the blocks
-    parts = np.zeros((chunks, geom.n_vertices, 1))
-    # in blocks of faces so that the atan2 arguments stay in cache (as in mesh_geometry)
-    for lo in range(0, m, _BLOCK):
-        hi = min(lo + _BLOCK, m)
-        if chunks > 1:
-            y, x = _k.dihedral_arguments_parallel(
-                v, f, fn, degenerate, start, dest, half, lo, hi, chunks
-            )
-            _k.add_dihedral_sums_parallel(v, f, degenerate, np.arctan2(y, x, out=y), lo, hi, parts)
-        else:
-            y, x = _k.dihedral_arguments(v, f, fn, degenerate, start, dest, half, lo, hi)
-            _k.add_dihedral_sums(v, f, degenerate, np.arctan2(y, x, out=y), lo, hi, parts[0])
-    total = (_k.sum_parts(parts) if chunks > 1 else parts[0])[:, 0]
-    return _divide(total, 4.0 * geom.mixed_areas)
+    start, corner, dest = adjacency
+    y = scratch.array("dihedral_y", corner.shape, zero=True)
+    x = scratch.array("dihedral_x", corner.shape)
+    x.fill(1.0)
+    vertex_ranges = split_ranges(geom.n_vertices, geom.n_faces)
+    slot_ranges = split_ranges(corner.shape[0], geom.n_faces)
+
+    def arguments(index: int, lo: int, hi: int) -> None:
+        _k.dihedral_arguments(
+            geom.vertices, geom.face_normals, geom.degenerate, start, corner, dest, lo, hi, y, x
+        )
+
+    def angles(index: int, lo: int, hi: int) -> None:
+        np.arctan2(y[lo:hi], x[lo:hi], out=y[lo:hi])
+
+    def sums(index: int, lo: int, hi: int) -> None:
+        _k.dihedral_sums(geom.vertices, start, dest, y, lo, hi, out)
+
+    run_split(arguments, vertex_ranges)
+    run_split(angles, slot_ranges)
+    run_split(sums, vertex_ranges)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.divide(out, 4.0 * geom.mixed_areas, out=out)
 
 
 # ----------------------------------------------------------------------------- per face
@@ -202,7 +229,7 @@ def face_curvatures(
         "k1": k1,
         "k2": k2,
         "direction": q["direction"],
-        "omega": q["omega"].copy(),
+        "omega": geom.solid_angles.copy(),
         "area": geom.face_areas.copy(),
         "normal": geom.face_normals.copy(),
     }
@@ -276,18 +303,10 @@ def curvatures(
 
     Notes
     -----
-    Threads: the compiled kernels run serially unless
-    ``lesioncurv.curvature.geometry.PARALLEL_MIN_FACES`` is set (default
-    ``None``); then meshes with at least that many faces run the parallel
-    kernels on ``numba.get_num_threads()`` threads (at most 8 face chunks).
-    Pin them to one thread with ``numba.set_num_threads(1)`` or the
-    environment variable ``NUMBA_NUM_THREADS=1`` — a batch runner with one
-    case per worker process should. The parallel kernels sum each vertex's
-    face contributions per chunk and then over chunks, so values differ from
-    the serial ones by summation order only: ≈ 1e-16 of the field's scale for
-    sums, up to ≈ 1e-10 where a result cancels (the angle deficit ``G_vertex``
-    and the k1, k2 paired with it). The serial default is bit-reproducible.
-    See ``docs/methods.md``, "Implementation and speed".
+    The compiled kernels run on one thread and are bit-reproducible: the same
+    mesh gives the same bits on every call. Per-vertex scalar results are rows
+    of one (k, n) array (each row is a contiguous view). See
+    ``docs/methods.md``, "Implementation and speed".
     """
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
@@ -300,37 +319,88 @@ def curvatures(
         unknown = wanted - set(METHODS)
         if unknown:
             raise ValueError(f"unknown methods {sorted(unknown)}; choose from {METHODS}")
-    geom = mesh_geometry(vertices, faces, normals=normals, normal_iterations=normal_iterations)
-    out: dict[str, np.ndarray] = {}
-    means = wanted & {"triangular", "laplace_beltrami", "barycentric", "direction"}
-    q = _run_kernel(geom, weighting) if means else {}
-    if "triangular" in wanted:
-        H = _divide(q["H_num"], q["w_sum"])
-        G = _divide(q["G_num"], q["w_sum"])
-        k1, k2 = _k.principal_from_mean_gaussian(H, G)
-        out.update(H_triangular=H, G_triangular=G, k1_triangular=k1, k2_triangular=k2)
-    if "direction" in wanted:
-        out["principal_direction"] = _vertex_directions(geom, q)
-    if "vertex" in wanted or wanted & {"laplace_beltrami", "concentrated", "barycentric"}:
-        # angle deficit (Eqs. 11-12): (φ'_p − φ_p)/(A_p/3)
-        out["G_vertex"] = _divide(
-            geom.projected_tip_angle_sums - geom.tip_angle_sums, geom.vertex_areas
+    check_normal_options(normals, normal_iterations)
+    with workspace() as scratch:
+        return _curvatures(
+            vertices, faces, normals, weighting, int(normal_iterations), wanted, scratch
         )
-    for name in ("laplace_beltrami", "concentrated", "barycentric"):
-        if name not in wanted:
-            continue
-        if name == "laplace_beltrami":  # Eq. 13, signed by n_p
-            H = _divide(q["lb_num"], 4.0 * geom.mixed_areas)
-        elif name == "concentrated":
-            H = _concentrated_mean(geom)
-        else:  # Eqs. 18-19
-            # a vertex none of whose corners is usable (n_p ⟂ every N_t) gets 0, not NaN
-            H = np.where(q["b_den"] > 0, _divide(q["b_num"], q["b_den"]), 0.0)
-        k1, k2 = _k.principal_from_mean_gaussian(H, out["G_vertex"])
-        out[f"H_{name}"] = H
-        out[f"k1_{name}"] = k1
-        out[f"k2_{name}"] = k2
-    del q
+
+
+def _curvatures(
+    vertices: object,
+    faces: object,
+    normals: str,
+    weighting: str,
+    normal_iterations: int,
+    wanted: set[str],
+    scratch: Workspace,
+) -> dict[str, np.ndarray]:
+    """:func:`curvatures` with its options checked, scratch arrays from ``scratch``."""
+    geom = _mesh_geometry(vertices, faces, normals, int(normal_iterations), scratch)
+    means = [name for name in ("laplace_beltrami", "concentrated", "barycentric") if name in wanted]
+    # every per-vertex scalar result is a row of one block: one large allocation
+    # (huge-page advice) instead of up to 14 separate ones
+    names = ["H_triangular", "G_triangular", "k1_triangular", "k2_triangular"] * (
+        "triangular" in wanted
+    )
+    if "vertex" in wanted or means:
+        names.append("G_vertex")
+    for name in means:
+        names += [f"H_{name}", f"k1_{name}", f"k2_{name}"]
+    block = np.empty((len(names), geom.n_vertices))
+    out: dict[str, np.ndarray] = dict(zip(names, block, strict=True))
+
+    q = (
+        _run_kernel(geom, weighting, scratch=scratch)
+        if wanted & {"triangular", "laplace_beltrami", "barycentric", "direction"}
+        else {}
+    )
+    adjacency = _corner_adjacency(geom, scratch) if wanted & {"direction", "concentrated"} else ()
+    if "direction" in wanted:
+        out["principal_direction"] = _vertex_directions(geom, q["direction"], adjacency)
+    if "concentrated" in wanted:
+        _concentrated_mean(geom, adjacency, out["H_concentrated"], scratch)
+
+    def finish(index: int, lo: int, hi: int) -> None:
+        # the per-vertex results of vertices lo:hi from their sums
+        def divide(num: np.ndarray, den: np.ndarray, into: np.ndarray) -> np.ndarray:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                return np.divide(num[lo:hi], den[lo:hi], out=into[lo:hi])
+
+        def principal(kind: str, G: np.ndarray) -> None:
+            _k.principal_from_mean_gaussian(
+                out[f"H_{kind}"][lo:hi],
+                G[lo:hi],
+                out[f"k1_{kind}"][lo:hi],
+                out[f"k2_{kind}"][lo:hi],
+            )
+
+        if "triangular" in wanted:
+            divide(q["H_num"], q["w_sum"], out["H_triangular"])
+            divide(q["G_num"], q["w_sum"], out["G_triangular"])
+            principal("triangular", out["G_triangular"])
+        if "G_vertex" in out:
+            # angle deficit (Eqs. 11-12): (φ'_p − φ_p)/(A_p/3)
+            deficit = out["G_vertex"][lo:hi]
+            np.subtract(
+                geom.projected_tip_angle_sums[lo:hi], geom.tip_angle_sums[lo:hi], out=deficit
+            )
+            divide(out["G_vertex"], geom.vertex_areas, out["G_vertex"])
+        for name in means:
+            if name == "laplace_beltrami":  # Eq. 13, signed by n_p
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    np.divide(
+                        q["lb_num"][lo:hi],
+                        4.0 * geom.mixed_areas[lo:hi],
+                        out=out[f"H_{name}"][lo:hi],
+                    )
+            elif name == "barycentric":  # Eqs. 18-19
+                H = divide(q["b_num"], q["b_den"], out[f"H_{name}"])
+                # a vertex none of whose corners is usable (n_p ⟂ every N_t) gets 0, not NaN
+                H[q["b_den"][lo:hi] <= 0] = 0.0
+            principal(name, out["G_vertex"])
+
+    run_split(finish, split_ranges(geom.n_vertices, geom.n_faces))
 
     out["normal"] = geom.vertex_normals
     out["vertex_area"] = geom.vertex_areas
