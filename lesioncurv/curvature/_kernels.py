@@ -320,6 +320,19 @@ def tangent_frame(nx, ny, nz):
     return ax, ay, az, bx, by, bz
 
 
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")
+def _add_corner(acc, p, wt, Ht, Gt, nN, nh, lb):
+    """Add one corner's transfer terms to vertex p: weight, triangular H and G,
+    barycentric corner mean ``−(n_p·h)/(2 n_p·N_t)`` (where ``n_p·N_t ≠ 0``), L-B term."""
+    acc[p, 0] += wt
+    acc[p, 1] += wt * Ht
+    acc[p, 2] += wt * Gt
+    if nN != 0.0:
+        acc[p, 3] += wt * (-nh / (2.0 * nN))
+        acc[p, 4] += wt
+    acc[p, 5] += lb
+
+
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
 def face_and_vertex_curvatures(
     V, F, dbl, fn, phi, degen, vn, omega, use_tip, area_weighting, want_face_values,
@@ -333,46 +346,78 @@ def face_and_vertex_curvatures(
     with ``use_tip[p]``, the plain tip angle ``atan2(2A_t, dots)`` in its place.
     ``H`` and ``G`` (m,) are written only if ``want_face_values``; ``vdir`` (m, 3)
     always (the directions need it)."""
-    E = np.empty((3, 3))
-    C = np.empty((3, 3))  # corner normals
-    u = np.empty(3)
-    w = np.empty(3)
-    h = np.empty(3)
+    # scalars, not small scratch arrays: a store into ``acc`` could alias an array,
+    # which made LLVM reload every corner value after each scatter (85 -> 51 ms at 1M faces)
     for t in range(lo, hi):
         if degen[t]:
             if want_face_values:
                 H[t] = 0.0
                 G[t] = 0.0
-            for i in range(3):
-                vdir[t, i] = 0.0
+            vdir[t, 0] = 0.0
+            vdir[t, 1] = 0.0
+            vdir[t, 2] = 0.0
             continue
-        _corner_edges(V, F, t, E)
-        for k in range(3):
-            p = F[t, k]
-            for i in range(3):
-                C[k, i] = vn[p, i]
+        i0 = F[t, 0]
+        i1 = F[t, 1]
+        i2 = F[t, 2]
+        p0x = V[i0, 0]
+        p0y = V[i0, 1]
+        p0z = V[i0, 2]
+        p1x = V[i1, 0]
+        p1y = V[i1, 1]
+        p1z = V[i1, 2]
+        p2x = V[i2, 0]
+        p2y = V[i2, 1]
+        p2z = V[i2, 2]
+        c0x = vn[i0, 0]
+        c0y = vn[i0, 1]
+        c0z = vn[i0, 2]
+        c1x = vn[i1, 0]
+        c1y = vn[i1, 1]
+        c1z = vn[i1, 2]
+        c2x = vn[i2, 0]
+        c2y = vn[i2, 1]
+        c2z = vn[i2, 2]
+        fx = fn[t, 0]
+        fy = fn[t, 1]
+        fz = fn[t, 2]
         d2 = dbl[t]
+        # E_k = x_{k+2} − x_{k+1}
+        e0x = p2x - p1x
+        e0y = p2y - p1y
+        e0z = p2z - p1z
+        e1x = p0x - p2x
+        e1y = p0y - p2y
+        e1z = p0z - p2z
+        e2x = p1x - p0x
+        e2y = p1y - p0y
+        e2z = p1z - p0z
         inv = 1.0 / d2
-        # face frame: u along b - a (= E_2), w = n_t x u
-        le = math.sqrt(E[2, 0] ** 2 + E[2, 1] ** 2 + E[2, 2] ** 2)
-        for i in range(3):
-            u[i] = E[2, i] / le
-        w[0] = fn[t, 1] * u[2] - fn[t, 2] * u[1]
-        w[1] = fn[t, 2] * u[0] - fn[t, 0] * u[2]
-        w[2] = fn[t, 0] * u[1] - fn[t, 1] * u[0]
-        s11 = 0.0
-        s22 = 0.0
-        a12 = 0.0
-        a21 = 0.0
-        for k in range(3):
-            nu = C[k, 0] * u[0] + C[k, 1] * u[1] + C[k, 2] * u[2]
-            nw = C[k, 0] * w[0] + C[k, 1] * w[1] + C[k, 2] * w[2]
-            eu = E[k, 0] * u[0] + E[k, 1] * u[1] + E[k, 2] * u[2]
-            ew = E[k, 0] * w[0] + E[k, 1] * w[1] + E[k, 2] * w[2]
-            s11 -= nu * ew
-            s22 += nw * eu
-            a12 += nu * eu
-            a21 -= nw * ew
+        # face frame: u along b − a (= E_2), w = n_t × u
+        le = math.sqrt(e2x * e2x + e2y * e2y + e2z * e2z)
+        ux = e2x / le
+        uy = e2y / le
+        uz = e2z / le
+        wx = fy * uz - fz * uy
+        wy = fz * ux - fx * uz
+        wz = fx * uy - fy * ux
+        # D_t in the face frame (Eq. 21): S = [[s11, s12], [s12, s22]], its symmetric part
+        nu0 = c0x * ux + c0y * uy + c0z * uz
+        nw0 = c0x * wx + c0y * wy + c0z * wz
+        eu0 = e0x * ux + e0y * uy + e0z * uz
+        ew0 = e0x * wx + e0y * wy + e0z * wz
+        nu1 = c1x * ux + c1y * uy + c1z * uz
+        nw1 = c1x * wx + c1y * wy + c1z * wz
+        eu1 = e1x * ux + e1y * uy + e1z * uz
+        ew1 = e1x * wx + e1y * wy + e1z * wz
+        nu2 = c2x * ux + c2y * uy + c2z * uz
+        nw2 = c2x * wx + c2y * wy + c2z * wz
+        eu2 = e2x * ux + e2y * uy + e2z * uz
+        ew2 = e2x * wx + e2y * wy + e2z * wz
+        s11 = ((0.0 - nu0 * ew0) - nu1 * ew1) - nu2 * ew2
+        s22 = ((0.0 + nw0 * eu0) + nw1 * eu1) + nw2 * eu2
+        a12 = ((0.0 + nu0 * eu0) + nu1 * eu1) + nu2 * eu2
+        a21 = ((0.0 - nw0 * ew0) - nw1 * ew1) - nw2 * ew2
         s11 *= inv
         s22 *= inv
         s12 = 0.5 * (a12 + a21) * inv
@@ -381,8 +426,8 @@ def face_and_vertex_curvatures(
         if want_face_values:
             H[t] = Ht
             G[t] = Gt
-        # eigenvector of [[s11, s12], [s12, s22]] for the eigenvalue of larger |λ|:
-        # (s12, λ − s11) or (λ − s22, s12), whichever is longer (stable); (1, 0) if isotropic
+        # eigenvector of S for the eigenvalue of larger |λ|: (s12, λ − s11) or
+        # (λ − s22, s12), whichever is longer (stable); (1, 0) if isotropic
         half = 0.5 * (s11 - s22)
         radius = math.sqrt(half * half + s12 * s12)
         lam = Ht + radius if Ht >= 0.0 else Ht - radius
@@ -403,37 +448,69 @@ def face_and_vertex_curvatures(
         else:
             ct = 1.0
             st = 0.0
-        vdir[t, 0] = ct * u[0] + st * w[0]
-        vdir[t, 1] = ct * u[1] + st * w[1]
-        vdir[t, 2] = ct * u[2] + st * w[2]
-        # barycentric: h = sum_j n_j x E_j
-        h[0] = 0.0
-        h[1] = 0.0
-        h[2] = 0.0
-        for j in range(3):
-            h[0] += C[j, 1] * E[j, 2] - C[j, 2] * E[j, 1]
-            h[1] += C[j, 2] * E[j, 0] - C[j, 0] * E[j, 2]
-            h[2] += C[j, 0] * E[j, 1] - C[j, 1] * E[j, 0]
+        vdir[t, 0] = ct * ux + st * wx
+        vdir[t, 1] = ct * uy + st * wy
+        vdir[t, 2] = ct * uz + st * wz
+        # barycentric: h = Σ_j n_j × E_j (Eqs. 18–19)
+        hx = ((0.0 + (c0y * e0z - c0z * e0y)) + (c1y * e1z - c1z * e1y)) + (c2y * e2z - c2z * e2y)
+        hy = ((0.0 + (c0z * e0x - c0x * e0z)) + (c1z * e1x - c1x * e1z)) + (c2z * e2x - c2x * e2z)
+        hz = ((0.0 + (c0x * e0y - c0y * e0x)) + (c1x * e1y - c1y * e1x)) + (c2x * e2y - c2y * e2x)
+        # corner dot products (2A_t·cot φ, as _corner_dot); cot = dots·(1/2A_t)
+        d0 = 0.0 - (e1x * e2x + e1y * e2y + e1z * e2z)
+        d1 = 0.0 - (e2x * e0x + e2y * e0y + e2z * e0z)
+        dd2 = 0.0 - (e0x * e1x + e0y * e1y + e0z * e1z)
         area = 0.5 * d2
-        for k in range(3):
-            p = F[t, k]
-            k1 = (k + 1) % 3
-            k2 = (k + 2) % 3
-            wt = math.atan2(d2, _corner_dot(E, k)) if use_tip[p] else phi[t, k]
-            if area_weighting:
-                wt *= area
-            acc[p, 0] += wt
-            acc[p, 1] += wt * Ht
-            acc[p, 2] += wt * Gt
-            nN = (C[k, 0] * fn[t, 0] + C[k, 1] * fn[t, 1] + C[k, 2] * fn[t, 2]) * d2
-            if nN != 0.0:
-                nh = C[k, 0] * h[0] + C[k, 1] * h[1] + C[k, 2] * h[2]
-                acc[p, 3] += wt * (-nh / (2.0 * nN))
-                acc[p, 4] += wt
-            ne1 = C[k, 0] * E[k1, 0] + C[k, 1] * E[k1, 1] + C[k, 2] * E[k1, 2]
-            ne2 = C[k, 0] * E[k2, 0] + C[k, 1] * E[k2, 1] + C[k, 2] * E[k2, 2]
-            # cot φ = dots·(1/2A_t), the same bits as MeshGeometry.cotangents
-            acc[p, 5] += (_corner_dot(E, k1) * inv) * ne1 - (_corner_dot(E, k2) * inv) * ne2
+        # corner 0 (edges E_1, E_2)
+        wt = math.atan2(d2, d0) if use_tip[i0] else phi[t, 0]
+        if area_weighting:
+            wt *= area
+        lb = (d1 * inv) * (c0x * e1x + c0y * e1y + c0z * e1z) - (dd2 * inv) * (
+            c0x * e2x + c0y * e2y + c0z * e2z
+        )
+        _add_corner(
+            acc,
+            i0,
+            wt,
+            Ht,
+            Gt,
+            (c0x * fx + c0y * fy + c0z * fz) * d2,
+            c0x * hx + c0y * hy + c0z * hz,
+            lb,
+        )
+        # corner 1 (edges E_2, E_0)
+        wt = math.atan2(d2, d1) if use_tip[i1] else phi[t, 1]
+        if area_weighting:
+            wt *= area
+        lb = (dd2 * inv) * (c1x * e2x + c1y * e2y + c1z * e2z) - (d0 * inv) * (
+            c1x * e0x + c1y * e0y + c1z * e0z
+        )
+        _add_corner(
+            acc,
+            i1,
+            wt,
+            Ht,
+            Gt,
+            (c1x * fx + c1y * fy + c1z * fz) * d2,
+            c1x * hx + c1y * hy + c1z * hz,
+            lb,
+        )
+        # corner 2 (edges E_0, E_1)
+        wt = math.atan2(d2, dd2) if use_tip[i2] else phi[t, 2]
+        if area_weighting:
+            wt *= area
+        lb = (d0 * inv) * (c2x * e0x + c2y * e0y + c2z * e0z) - (d1 * inv) * (
+            c2x * e1x + c2y * e1y + c2z * e1z
+        )
+        _add_corner(
+            acc,
+            i2,
+            wt,
+            Ht,
+            Gt,
+            (c2x * fx + c2y * fy + c2z * fz) * d2,
+            c2x * hx + c2y * hy + c2z * hz,
+            lb,
+        )
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
