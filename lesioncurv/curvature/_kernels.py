@@ -69,65 +69,88 @@ def _corner_dot(E, k):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def face_basics(V, F, tol, rule, lo, hi, dbl, fn, degen, dots, acc):
+def face_basics(V, F, tol, rule, lo, hi, dbl, fn, degen, areas, dots, acc):
     """Faces lo:hi: doubled areas ``dbl``, unit normals ``fn``, degeneracy ``degen`` (written
     at ``t``), corner dot products ``dots`` (written at ``t − lo``: a block buffer); adds
     A_p/3 and the mixed Voronoi area to ``acc`` columns 0–1 and, for the ``"area"`` and
     ``"max"`` rules, the vertex-normal sum to columns 4–6.
 
-    Tip angles are ``atan2(2A_t, dots)``, evaluated by the caller with numpy."""
-    N = np.empty(3)
-    sq = np.empty(3)
-    cot = np.empty(3)
-    E = np.empty((3, 3))
+    Tip angles are ``atan2(2A_t, dots)``, evaluated by the caller with numpy from
+    ``areas`` (written at ``t − lo``: ``2A_t`` in each corner's column, so that
+    ``arctan2`` runs on two (B, 3) blocks without broadcasting) and ``dots``."""
     for t in range(lo, hi):
         b = t - lo
-        _corner_edges(V, F, t, E)
-        N[0] = E[1, 1] * E[2, 2] - E[1, 2] * E[2, 1]
-        N[1] = E[1, 2] * E[2, 0] - E[1, 0] * E[2, 2]
-        N[2] = E[1, 0] * E[2, 1] - E[1, 1] * E[2, 0]
-        d2 = math.sqrt(N[0] * N[0] + N[1] * N[1] + N[2] * N[2])
+        i0 = F[t, 0]
+        i1 = F[t, 1]
+        i2 = F[t, 2]
+        # E_k = x_{k+2} − x_{k+1}
+        e0x = V[i2, 0] - V[i1, 0]
+        e0y = V[i2, 1] - V[i1, 1]
+        e0z = V[i2, 2] - V[i1, 2]
+        e1x = V[i0, 0] - V[i2, 0]
+        e1y = V[i0, 1] - V[i2, 1]
+        e1z = V[i0, 2] - V[i2, 2]
+        e2x = V[i1, 0] - V[i0, 0]
+        e2y = V[i1, 1] - V[i0, 1]
+        e2z = V[i1, 2] - V[i0, 2]
+        nx = e1y * e2z - e1z * e2y
+        ny = e1z * e2x - e1x * e2z
+        nz = e1x * e2y - e1y * e2x
+        d2 = math.sqrt(nx * nx + ny * ny + nz * nz)
         dbl[t] = d2
-        longest = 0.0
-        for k in range(3):
-            s = E[k, 0] * E[k, 0] + E[k, 1] * E[k, 1] + E[k, 2] * E[k, 2]
-            sq[k] = s
-            if s > longest:
-                longest = s
-            dots[b, k] = _corner_dot(E, k)
+        areas[b, 0] = d2
+        areas[b, 1] = d2
+        areas[b, 2] = d2
+        sq0 = e0x * e0x + e0y * e0y + e0z * e0z
+        sq1 = e1x * e1x + e1y * e1y + e1z * e1z
+        sq2 = e2x * e2x + e2y * e2y + e2z * e2z
+        longest = max(max(max(0.0, sq0), sq1), sq2)
+        # corner dot products, as _corner_dot
+        dot0 = 0.0 - (e1x * e2x + e1y * e2y + e1z * e2z)
+        dot1 = 0.0 - (e2x * e0x + e2y * e0y + e2z * e0z)
+        dot2 = 0.0 - (e0x * e1x + e0y * e1y + e0z * e1z)
+        dots[b, 0] = dot0
+        dots[b, 1] = dot1
+        dots[b, 2] = dot2
         bad = d2 <= tol * longest
         degen[t] = bad
-        for k in range(3):
-            acc[F[t, k], 0] += d2 / 6.0
+        acc[i0, 0] += d2 / 6.0
+        acc[i1, 0] += d2 / 6.0
+        acc[i2, 0] += d2 / 6.0
         if bad:
-            for i in range(3):
-                fn[t, i] = 0.0
+            fn[t, 0] = 0.0
+            fn[t, 1] = 0.0
+            fn[t, 2] = 0.0
             continue
         area = 0.5 * d2
         inv = 1.0 / d2
-        for i in range(3):
-            fn[t, i] = N[i] * inv
-        obtuse = False
-        for k in range(3):
-            cot[k] = dots[b, k] * inv
-            if dots[b, k] < 0.0:
-                obtuse = True
-        for k in range(3):
-            p = F[t, k]
-            k1 = (k + 1) % 3
-            k2 = (k + 2) % 3
-            if obtuse:
-                acc[p, 1] += (0.5 if dots[b, k] < 0.0 else 0.25) * area
-            else:
-                acc[p, 1] += (sq[k2] * cot[k2] + sq[k1] * cot[k1]) / 8.0
-            if rule == RULE_AREA:
-                w = 1.0
-            elif rule == RULE_MAX:
-                w = 1.0 / (sq[k1] * sq[k2])
-            else:
-                continue
-            for i in range(3):
-                acc[p, 4 + i] += w * N[i]
+        fn[t, 0] = nx * inv
+        fn[t, 1] = ny * inv
+        fn[t, 2] = nz * inv
+        cot0 = dot0 * inv
+        cot1 = dot1 * inv
+        cot2 = dot2 * inv
+        if dot0 < 0.0 or dot1 < 0.0 or dot2 < 0.0:  # obtuse: A_t/2 at the obtuse corner
+            acc[i0, 1] += (0.5 if dot0 < 0.0 else 0.25) * area
+            acc[i1, 1] += (0.5 if dot1 < 0.0 else 0.25) * area
+            acc[i2, 1] += (0.5 if dot2 < 0.0 else 0.25) * area
+        else:  # Voronoi part: (|pq|² cot ∠r + |pr|² cot ∠q)/8
+            acc[i0, 1] += (sq2 * cot2 + sq1 * cot1) / 8.0
+            acc[i1, 1] += (sq0 * cot0 + sq2 * cot2) / 8.0
+            acc[i2, 1] += (sq1 * cot1 + sq0 * cot0) / 8.0
+        if rule == RULE_AREA or rule == RULE_MAX:
+            w0 = 1.0 if rule == RULE_AREA else 1.0 / (sq1 * sq2)
+            w1 = 1.0 if rule == RULE_AREA else 1.0 / (sq2 * sq0)
+            w2 = 1.0 if rule == RULE_AREA else 1.0 / (sq0 * sq1)
+            acc[i0, 4] += w0 * nx
+            acc[i0, 5] += w0 * ny
+            acc[i0, 6] += w0 * nz
+            acc[i1, 4] += w1 * nx
+            acc[i1, 5] += w1 * ny
+            acc[i1, 6] += w1 * nz
+            acc[i2, 4] += w2 * nx
+            acc[i2, 5] += w2 * ny
+            acc[i2, 6] += w2 * nz
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
@@ -225,47 +248,78 @@ def projected_angle_arguments(V, F, dbl, degen, vn, lo, hi, solid, y, x, num, de
     project from: its arguments are those of its tip angle, so ``φ' = φ`` and it
     adds nothing to the angle deficit (its ``(num, den)`` are ``(0, 1)``).
     """
-    E = np.empty((3, 3))
-    C = np.empty((3, 3))
     for t in range(lo, hi):
         b = t - lo
-        _corner_edges(V, F, t, E)
+        i0 = F[t, 0]
+        i1 = F[t, 1]
+        i2 = F[t, 2]
+        # E_k = x_{k+2} − x_{k+1}
+        e0x = V[i2, 0] - V[i1, 0]
+        e0y = V[i2, 1] - V[i1, 1]
+        e0z = V[i2, 2] - V[i1, 2]
+        e1x = V[i0, 0] - V[i2, 0]
+        e1y = V[i0, 1] - V[i2, 1]
+        e1z = V[i0, 2] - V[i2, 2]
+        e2x = V[i1, 0] - V[i0, 0]
+        e2y = V[i1, 1] - V[i0, 1]
+        e2z = V[i1, 2] - V[i0, 2]
+        # corner dot products, as _corner_dot
+        d0 = 0.0 - (e1x * e2x + e1y * e2y + e1z * e2z)
+        d1 = 0.0 - (e2x * e0x + e2y * e0y + e2z * e0z)
+        d2 = 0.0 - (e0x * e1x + e0y * e1y + e0z * e1z)
         if degen[t]:
-            for k in range(3):
-                y[b, k] = dbl[t]
-                x[b, k] = _corner_dot(E, k)
+            y[b, 0] = dbl[t]
+            y[b, 1] = dbl[t]
+            y[b, 2] = dbl[t]
+            x[b, 0] = d0
+            x[b, 1] = d1
+            x[b, 2] = d2
             if solid:
                 num[b] = 0.0
                 den[b] = 1.0
             continue
-        nx = E[1, 1] * E[2, 2] - E[1, 2] * E[2, 1]
-        ny = E[1, 2] * E[2, 0] - E[1, 0] * E[2, 2]
-        nz = E[1, 0] * E[2, 1] - E[1, 1] * E[2, 0]
-        for k in range(3):
-            p = F[t, k]
-            k1 = (k + 1) % 3
-            k2 = (k + 2) % 3
-            n0 = vn[p, 0]
-            n1 = vn[p, 1]
-            n2 = vn[p, 2]
-            C[k, 0] = n0
-            C[k, 1] = n1
-            C[k, 2] = n2
-            # edges leaving corner k: e1 = E_{k+2}, e2 = -E_{k+1}
-            ne1 = n0 * E[k2, 0] + n1 * E[k2, 1] + n2 * E[k2, 2]
-            ne2 = -(n0 * E[k1, 0] + n1 * E[k1, 1] + n2 * E[k1, 2])
-            y[b, k] = abs(n0 * nx + n1 * ny + n2 * nz)
-            x[b, k] = _corner_dot(E, k) - ne1 * ne2
+        nx = e1y * e2z - e1z * e2y
+        ny = e1z * e2x - e1x * e2z
+        nz = e1x * e2y - e1y * e2x
+        c0x = vn[i0, 0]
+        c0y = vn[i0, 1]
+        c0z = vn[i0, 2]
+        c1x = vn[i1, 0]
+        c1y = vn[i1, 1]
+        c1z = vn[i1, 2]
+        c2x = vn[i2, 0]
+        c2y = vn[i2, 1]
+        c2z = vn[i2, 2]
+        # corner k: edges leaving it e1 = E_{k+2}, e2 = −E_{k+1}
+        y[b, 0], x[b, 0] = _projected_corner(
+            c0x, c0y, c0z, e2x, e2y, e2z, e1x, e1y, e1z, d0, nx, ny, nz
+        )
+        y[b, 1], x[b, 1] = _projected_corner(
+            c1x, c1y, c1z, e0x, e0y, e0z, e2x, e2y, e2z, d1, nx, ny, nz
+        )
+        y[b, 2], x[b, 2] = _projected_corner(
+            c2x, c2y, c2z, e1x, e1y, e1z, e0x, e0y, e0z, d2, nx, ny, nz
+        )
         if solid:
             num[b] = (
-                C[0, 0] * (C[1, 1] * C[2, 2] - C[1, 2] * C[2, 1])
-                + C[0, 1] * (C[1, 2] * C[2, 0] - C[1, 0] * C[2, 2])
-                + C[0, 2] * (C[1, 0] * C[2, 1] - C[1, 1] * C[2, 0])
+                c0x * (c1y * c2z - c1z * c2y)
+                + c0y * (c1z * c2x - c1x * c2z)
+                + c0z * (c1x * c2y - c1y * c2x)
             )
             dd = 1.0
-            for i in range(3):
-                dd += C[0, i] * C[1, i] + C[1, i] * C[2, i] + C[2, i] * C[0, i]
+            dd += c0x * c1x + c1x * c2x + c2x * c0x
+            dd += c0y * c1y + c1y * c2y + c2y * c0y
+            dd += c0z * c1z + c1z * c2z + c2z * c0z
             den[b] = dd
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")
+def _projected_corner(n0, n1, n2, ax, ay, az, bx, by, bz, dot, nx, ny, nz):
+    """``(y, x)`` of one corner's projected tip angle: normal n, edges leaving it
+    a = E_{k+2} and −b = −E_{k+1}, corner dot product ``dot``, face cross product N."""
+    ne1 = n0 * ax + n1 * ay + n2 * az
+    ne2 = -(n0 * bx + n1 * by + n2 * bz)
+    return abs(n0 * nx + n1 * ny + n2 * nz), dot - ne1 * ne2
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)

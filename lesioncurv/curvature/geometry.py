@@ -464,9 +464,9 @@ def _mesh_geometry(
             dots, tip = block_a[: hi - lo], block_b[: hi - lo]
             _k.face_basics(
                 v, f, DEGENERATE_TOLERANCE, rule[normals], lo, hi,
-                double_area, face_normals, degenerate, dots, sums[index],
+                double_area, face_normals, degenerate, tip, dots, sums[index],
             )  # fmt: skip
-            np.arctan2(double_area[lo:hi, None], dots, out=tip)
+            np.arctan2(tip, dots, out=tip)
             _k.add_tip_sums(
                 f, tip, face_normals, degenerate, lo, hi, want_angle_normals, sums[index]
             )
