@@ -576,10 +576,11 @@ def count_corners(F, lo, hi, counts):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def fill_corners(F, lo, hi, fill, corner, dest):
+def fill_corners(F, lo, hi, fill, corner, dest, source):
     """Place the corners of faces lo:hi in their vertices' slots (counting sort, stable in
     face order): corner ``c = 3t + k`` sits at vertex ``F[t, k]`` and its half-edge
-    runs to ``dest = F[t, (k + 1) % 3]``; ``fill[p]`` is the next free slot of vertex p
+    runs to ``dest = F[t, (k + 1) % 3]`` and the face's half-edge into it comes from
+    ``source = F[t, (k + 2) % 3]``; ``fill[p]`` is the next free slot of vertex p
     (advanced in place). The corners of vertex p end up in face order in its slots, so a
     vertex pass visits them in the order a face pass scatters them."""
     for t in range(lo, hi):
@@ -589,6 +590,7 @@ def fill_corners(F, lo, hi, fill, corner, dest):
             fill[p] += 1
             corner[j] = 3 * t + k
             dest[j] = F[t, (k + 1) % 3]
+            source[j] = F[t, (k + 2) % 3]
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")
@@ -689,71 +691,85 @@ def vertex_directions(start, corner, vdir, phi, degen, vn, lo, hi, out):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def dihedral_arguments(V, fn, degen, start, corner, dest, lo, hi, y, x):
-    """Arguments ``(y, x)`` (3m,) of the dihedral angle ``β = atan2(y, x)`` at every corner
-    slot of :func:`fill_corners`.
+def dihedral_arguments(V, fn, degen, start, corner, dest, source, lo, hi, y, x, length):
+    """Arguments ``(y, x)`` of the dihedral angle ``β = atan2(y, x)`` of the half-edge of
+    every corner slot of the vertices lo:hi, and the edge length, written at
+    ``slot − start[lo]`` (block buffers).
 
-    An edge s–d is used when the half-edge s → d occurs exactly once, d → s
-    exactly once, and neither face is degenerate; then both half-edges' slots
-    get ``y = (n1 × n2)·e``, ``x = (n1·n2)|e|`` with face 1 the face of s → d
-    (s < d) and e = d − s (β > 0 on convex edges). Every other slot gets
-    ``(0, 1)``, i.e. β = 0 (the caller fills every slot with it first). Vertices
-    lo:hi write the edges to their larger neighbours; no slot is written twice, so
-    vertex ranges may run concurrently. ``β`` is evaluated by numpy's SIMD
-    ``arctan2``."""
+    Vertex s, slot j: half-edge s → d of face t. The edge s–d is used when s → d
+    occurs exactly once and d → s exactly once, and neither face is degenerate;
+    both counts and the face t2 of d → s are found among s's own slots (a
+    half-edge d → s belongs to a face with a corner at s whose previous vertex is
+    d), so a vertex needs nobody else's slots. Then ``y = (n_t × n_t2)·e``,
+    ``x = (n_t·n_t2)|e|``, e = d − s (β > 0 on convex edges; the same angle from
+    either end, to rounding). Other slots get ``(0, 1)``, i.e. β = 0. ``β`` is
+    evaluated by numpy's SIMD ``arctan2``."""
+    base = start[lo]
     for s in range(lo, hi):
-        for j in range(start[s], start[s + 1]):
+        first = start[s]
+        last = start[s + 1]
+        # repeated far ends (non-manifold or inconsistently oriented umbrellas) are
+        # rare: check once per vertex, then count per slot only where there are some
+        repeated = False
+        for i in range(first, last):
+            for i2 in range(i + 1, last):
+                if dest[i] == dest[i2] or source[i] == source[i2]:
+                    repeated = True
+        for j in range(first, last):
+            b = j - base
+            y[b] = 0.0
+            x[b] = 1.0
+            length[b] = 0.0
             d = dest[j]
-            if d <= s:
-                continue  # each edge once, from its half-edge s -> d with s < d
             t = corner[j] // 3
-            if degen[t]:
+            if d == s or degen[t]:
                 continue
-            mult = 0
-            for i in range(start[s], start[s + 1]):
-                if dest[i] == d:
-                    mult += 1
-            if mult != 1:
-                continue
-            twin = -1
-            count = 0
-            for i in range(start[d], start[d + 1]):
-                if dest[i] == s:
-                    twin = i
-                    count += 1
-            if count != 1:
-                continue  # boundary, non-manifold or inconsistently oriented edge
-            t2 = corner[twin] // 3
-            if degen[t2]:
-                continue
+            t2 = -1
+            if repeated:
+                out_count = 0
+                in_count = 0
+                for i in range(first, last):
+                    if dest[i] == d:
+                        out_count += 1
+                    if source[i] == d:
+                        in_count += 1
+                        t2 = corner[i] // 3
+                if out_count != 1 or in_count != 1:
+                    continue  # non-manifold or inconsistently oriented edge
+            else:
+                for i in range(first, last):
+                    if source[i] == d:
+                        t2 = corner[i] // 3
+                        break
+            if t2 < 0 or degen[t2]:
+                continue  # boundary edge, or the other face is degenerate
             ex = V[d, 0] - V[s, 0]
             ey = V[d, 1] - V[s, 1]
             ez = V[d, 2] - V[s, 2]
-            length = math.sqrt(ex * ex + ey * ey + ez * ez)
-            cx = fn[t, 1] * fn[t2, 2] - fn[t, 2] * fn[t2, 1]
-            cy = fn[t, 2] * fn[t2, 0] - fn[t, 0] * fn[t2, 2]
-            cz = fn[t, 0] * fn[t2, 1] - fn[t, 1] * fn[t2, 0]
-            cosine = fn[t, 0] * fn[t2, 0] + fn[t, 1] * fn[t2, 1] + fn[t, 2] * fn[t2, 2]
-            yy = cx * ex + cy * ey + cz * ez
-            xx = cosine * length
-            y[j] = yy
-            x[j] = xx
-            y[twin] = yy
-            x[twin] = xx
+            size = math.sqrt(ex * ex + ey * ey + ez * ez)
+            ax = fn[t, 0]
+            ay = fn[t, 1]
+            az = fn[t, 2]
+            bx = fn[t2, 0]
+            by = fn[t2, 1]
+            bz = fn[t2, 2]
+            cx = ay * bz - az * by
+            cy = az * bx - ax * bz
+            cz = ax * by - ay * bx
+            y[b] = cx * ex + cy * ey + cz * ez
+            x[b] = (ax * bx + ay * by + az * bz) * size
+            length[b] = size
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def dihedral_sums(V, start, dest, beta, lo, hi, out):
-    """Write ``Σ |pq| β_pq`` over the half-edges leaving each vertex p of lo:hi to ``out``
-    (n,) (an unused slot has β = 0 and adds +0.0, which leaves the sum unchanged)."""
+def dihedral_sums(start, lo, hi, beta, length, out):
+    """Write ``Σ |pq| β_pq`` over the slots of each vertex p of lo:hi to ``out`` (n,)
+    (``beta`` and ``length`` at ``slot − start[lo]``; an unused slot adds 0·0)."""
+    base = start[lo]
     for p in range(lo, hi):
         total = 0.0
         for j in range(start[p], start[p + 1]):
-            d = dest[j]
-            ex = V[d, 0] - V[p, 0]
-            ey = V[d, 1] - V[p, 1]
-            ez = V[d, 2] - V[p, 2]
-            total += math.sqrt(ex * ex + ey * ey + ez * ez) * beta[j]
+            total += length[j - base] * beta[j - base]
         out[p] = total
 
 

@@ -34,6 +34,9 @@ METHODS = ("triangular", "vertex", "laplace_beltrami", "concentrated", "barycent
 #: Transfer weightings (SPEC "Weighting variants").
 WEIGHTINGS = ("paper", "area")
 
+# corner slots per block of the dihedral-angle pass (its three buffers stay in cache)
+_DIHEDRAL_SLOTS = 16384
+
 
 # ----------------------------------------------------------------------------- kernels
 
@@ -90,16 +93,18 @@ def _run_kernel(
 
 def _corner_adjacency(
     geom: MeshGeometry, scratch: Workspace
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return ``(start, corner, dest)``: the corners of vertex p are the slots
-    ``start[p]:start[p + 1]`` of ``corner`` (their indices 3t + k) and ``dest`` (the far
-    ends of their half-edges), in face order (see
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Return ``(start, corner, dest, source)``: the corners of vertex p are the slots
+    ``start[p]:start[p + 1]`` of ``corner`` (their indices 3t + k), ``dest`` (the far ends
+    of their outgoing half-edges) and ``source`` (the near ends of the face's half-edge
+    into p), in face order (see
     :func:`lesioncurv.curvature._kernels.fill_corners`)."""
     m, n = geom.n_faces, geom.n_vertices
     # int32 where it fits: the adjacency is the largest memory of the vertex passes
     index_type = np.int32 if 3 * m < np.iinfo(np.int32).max else np.int64
     corner = scratch.array("corner", (3 * m,), index_type)
     dest = scratch.array("dest", (3 * m,), index_type)
+    source = scratch.array("source", (3 * m,), index_type)
     ranges = split_ranges(m, m)
     # each half of the faces counts its corners per vertex; the second half's
     # corners of a vertex go after the first half's, so the order is the serial one
@@ -111,8 +116,11 @@ def _corner_adjacency(
     fills = [start[:-1].copy()]
     for part in counts[:-1]:
         fills.append(fills[-1] + part[1:])
-    run_split(lambda i, lo, hi: _k.fill_corners(geom.faces, lo, hi, fills[i], corner, dest), ranges)
-    return start, corner, dest
+    run_split(
+        lambda i, lo, hi: _k.fill_corners(geom.faces, lo, hi, fills[i], corner, dest, source),
+        ranges,
+    )
+    return start, corner, dest, source
 
 
 def _vertex_directions(
@@ -126,7 +134,7 @@ def _vertex_directions(
     ``s_t = sign(v_t · v̂_p)`` (which never decreases ``|v̂_p|``; its fixed
     points are the local maxima of Eq. 22). See docs/methods.md.
     """
-    start, corner, _ = adjacency
+    start, corner = adjacency[:2]
     out = np.empty((geom.n_vertices, 3))
 
     def vertex_pass(index: int, lo: int, hi: int) -> None:
@@ -149,27 +157,33 @@ def _concentrated_mean(
     the two face normals, positive on convex edges; boundary, non-manifold and
     inconsistently oriented edges contribute nothing.
     """
-    start, corner, dest = adjacency
-    y = scratch.array("dihedral_y", corner.shape, zero=True)
-    x = scratch.array("dihedral_x", corner.shape)
-    x.fill(1.0)
-    vertex_ranges = split_ranges(geom.n_vertices, geom.n_faces)
-    slot_ranges = split_ranges(corner.shape[0], geom.n_faces)
+    start, corner, dest, source = adjacency
+    ranges = split_ranges(geom.n_vertices, geom.n_faces)
+    # blocks of vertices: their slots' arguments, angles and lengths stay in cache
+    buffers = [
+        tuple(scratch.array(f"dihedral{i}_{j}", (_DIHEDRAL_SLOTS,)) for j in range(3))
+        for i in range(len(ranges))
+    ]
 
-    def arguments(index: int, lo: int, hi: int) -> None:
-        _k.dihedral_arguments(
-            geom.vertices, geom.face_normals, geom.degenerate, start, corner, dest, lo, hi, y, x
-        )
+    def vertex_pass(index: int, first: int, last: int) -> None:
+        y_all, x_all, length_all = buffers[index]
+        lo = first
+        while lo < last:
+            # as many vertices as fit, at least one (a vertex's slots may exceed a block)
+            hi = int(np.searchsorted(start, start[lo] + _DIHEDRAL_SLOTS, side="right")) - 1
+            hi = min(max(hi, lo + 1), last)
+            slots = int(start[hi] - start[lo])
+            if slots > y_all.shape[0]:
+                y_all, x_all, length_all = (np.empty(slots) for _ in range(3))
+            y, x, length = y_all[:slots], x_all[:slots], length_all[:slots]
+            _k.dihedral_arguments(
+                geom.vertices, geom.face_normals, geom.degenerate, start, corner, dest, source,
+                lo, hi, y, x, length,
+            )  # fmt: skip
+            _k.dihedral_sums(start, lo, hi, np.arctan2(y, x, out=y), length, out)
+            lo = hi
 
-    def angles(index: int, lo: int, hi: int) -> None:
-        np.arctan2(y[lo:hi], x[lo:hi], out=y[lo:hi])
-
-    def sums(index: int, lo: int, hi: int) -> None:
-        _k.dihedral_sums(geom.vertices, start, dest, y, lo, hi, out)
-
-    run_split(arguments, vertex_ranges)
-    run_split(angles, slot_ranges)
-    run_split(sums, vertex_ranges)
+    run_split(vertex_pass, ranges)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.divide(out, 4.0 * geom.mixed_areas, out=out)
 
