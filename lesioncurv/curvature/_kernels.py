@@ -158,8 +158,12 @@ def add_tip_sums(F, tip, fn, degen, lo, hi, want_normals, acc):
     """Faces lo:hi (tip angles in the block buffer ``tip`` at ``t − lo``): add ``Σ φ_tp`` to
     ``acc`` column 2, the same over non-degenerate faces to column 3 and, if
     ``want_normals``, ``Σ φ_tp n_t`` to columns 4–6."""
+    # loads first, then the scatters (a store into ``acc`` could alias ``tip`` or ``fn``)
     for t in range(lo, hi):
         good = not degen[t]
+        nx = fn[t, 0]
+        ny = fn[t, 1]
+        nz = fn[t, 2]
         for k in range(3):
             p = F[t, k]
             a = tip[t - lo, k]
@@ -167,9 +171,9 @@ def add_tip_sums(F, tip, fn, degen, lo, hi, want_normals, acc):
             if good:
                 acc[p, 3] += a
                 if want_normals:
-                    acc[p, 4] += a * fn[t, 0]
-                    acc[p, 5] += a * fn[t, 1]
-                    acc[p, 6] += a * fn[t, 2]
+                    acc[p, 4] += a * nx
+                    acc[p, 5] += a * ny
+                    acc[p, 6] += a * nz
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
@@ -329,12 +333,15 @@ def add_angle_normals(F, angles, fn, degen, lo, hi, acc):
     for t in range(lo, hi):
         if degen[t]:
             continue
+        nx = fn[t, 0]
+        ny = fn[t, 1]
+        nz = fn[t, 2]
         for k in range(3):
             p = F[t, k]
             a = angles[t - lo, k]
-            acc[p, 0] += a * fn[t, 0]
-            acc[p, 1] += a * fn[t, 1]
-            acc[p, 2] += a * fn[t, 2]
+            acc[p, 0] += a * nx
+            acc[p, 1] += a * ny
+            acc[p, 2] += a * nz
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)

@@ -63,7 +63,7 @@ BLOCK = 16384
 #: per-vertex sums, added in a fixed order. The halves run on two threads when
 #: :func:`get_num_threads` allows; the split depends on the mesh only, so the
 #: values are the same bits whatever the number of threads.
-SPLIT_MIN_FACES = 100_000
+SPLIT_MIN_FACES = 50_000
 
 _threads: int | None = None
 _pool: tuple[int, ThreadPoolExecutor] | None = None
