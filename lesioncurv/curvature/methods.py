@@ -317,10 +317,14 @@ def curvatures(
 
     Notes
     -----
-    The compiled kernels run on one thread and are bit-reproducible: the same
-    mesh gives the same bits on every call. Per-vertex scalar results are rows
-    of one (k, n) array (each row is a contiguous view). See
-    ``docs/methods.md``, "Implementation and speed".
+    Meshes of at least ``geometry.SPLIT_MIN_FACES`` faces are processed as two
+    halves on two threads (``geometry.get_num_threads()``; one with
+    ``LESIONCURV_THREADS=1`` or ``geometry.set_num_threads(1)``). The split
+    depends on the mesh only: the same mesh gives the same bits on every call,
+    on one thread or two. Scratch arrays are kept for the next call
+    (``geometry.clear_workspaces()`` frees them); returned arrays are fresh,
+    and the per-vertex scalar results are rows of one (k, n) array (each row a
+    contiguous view). See ``docs/methods.md``, "Implementation and speed".
     """
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
