@@ -116,3 +116,20 @@ def read_rows(path: Path, *, drop_timing: bool = True) -> list[dict[str, str]]:
         for row in rows:
             row.pop("elapsed_s", None)
     return rows
+
+
+def test_workers_run_the_curvature_engine_on_one_thread(monkeypatch) -> None:
+    from lesioncurv.batch.worker import CaseWorker, WorkerSettings
+    from lesioncurv.config import load_config
+
+    monkeypatch.delenv("LESIONCURV_THREADS", raising=False)
+    settings = WorkerSettings(
+        config=load_config(None), case_function=None, case_timeout=None, memory_limit=None,
+        stderr_path=None,
+    )  # fmt: skip
+    environment = CaseWorker(settings)._child_environment()
+    assert environment["LESIONCURV_THREADS"] == "1"
+    assert environment["NUMBA_NUM_THREADS"] == "1"
+    # a user's own setting wins
+    monkeypatch.setenv("LESIONCURV_THREADS", "2")
+    assert CaseWorker(settings)._child_environment()["LESIONCURV_THREADS"] == "2"
