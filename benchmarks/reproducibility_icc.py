@@ -32,7 +32,7 @@ does not, and is reported beside it in the summary. A descriptor that is NaN
 for some rendering is scored on the subjects complete for every rater (at
 least 3, else NaN); a descriptor with no variance at all has ICC NaN.
 
-Run from the repository root (about 10 min on 2 cores)::
+Run from the repository root (about 20 s on 2 cores)::
 
     python benchmarks/reproducibility_icc.py --jobs 2
 

@@ -128,7 +128,7 @@ def features_markdown() -> str:
         f"threshold — are marked ✓: {len(marked)} of the default row's",
         f"{len(shape_columns) + len(curvature_columns)} shape and curvature columns.",
         "— means not measured or undefined (a constant column). The study ran with",
-        "`weighting: paper` (the default before the switch to `area`).",
+        "the default `weighting: area`.",
         "",
         "## Conventions",
         "",
