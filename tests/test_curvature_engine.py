@@ -89,3 +89,32 @@ def test_set_num_threads_rejects_nonsense() -> None:
         geometry.set_num_threads(0)
     with pytest.raises(ValueError, match="positive integer"):
         geometry.set_num_threads(True)
+
+
+def test_threads_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(geometry, "_threads", None)
+    monkeypatch.setenv("LESIONCURV_THREADS", "1")
+    assert geometry.get_num_threads() == 1
+    monkeypatch.setattr(geometry, "_threads", None)
+    monkeypatch.setenv("LESIONCURV_THREADS", "two")
+    with pytest.warns(RuntimeWarning, match="not an integer"):
+        assert geometry.get_num_threads() == 1
+    monkeypatch.setattr(geometry, "_threads", None)
+
+
+@pytest.mark.usefixtures("restore_threads")
+def test_a_failing_half_waits_for_the_other() -> None:
+    geometry.set_num_threads(2)
+    finished = []
+
+    def task(index: int, lo: int, hi: int) -> None:
+        if index == 0:
+            raise RuntimeError("first half fails")
+        import time
+
+        time.sleep(0.2)
+        finished.append(index)
+
+    with pytest.raises(RuntimeError, match="first half"):
+        geometry.run_split(task, [(0, 1), (1, 2)])
+    assert finished == [1]  # the second half was done before the error propagated

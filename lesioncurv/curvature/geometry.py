@@ -15,10 +15,12 @@ previous one), and ``N_t = E_1 × E_2 = (b − a) × (c − a)``.
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import math
 import os
 import threading
+import warnings
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -73,9 +75,9 @@ def get_num_threads() -> int:
     """Return the number of threads the curvature engine uses (1 or 2).
 
     The default is 2 when the process may run on at least two CPUs, unless the
-    environment variable ``LESIONCURV_THREADS`` says otherwise;
-    :func:`set_num_threads` overrides both. The batch runner sets 1 in its
-    workers when it runs several of them.
+    environment variable ``LESIONCURV_THREADS`` says otherwise (a value that is
+    not an integer warns and means 1); :func:`set_num_threads` overrides both.
+    The batch runner's workers use 1.
     """
     global _threads
     if _threads is None:
@@ -87,6 +89,12 @@ def get_num_threads() -> int:
         try:
             wanted = int(setting) if setting else cpus
         except ValueError:
+            warnings.warn(
+                f"LESIONCURV_THREADS={setting!r} is not an integer; the curvature engine "
+                "uses 1 thread",
+                RuntimeWarning,
+                stacklevel=2,
+            )
             wanted = 1
         _threads = 2 if wanted >= 2 and cpus >= 2 else 1
     return _threads
@@ -124,7 +132,12 @@ def run_split(task: Callable[[int, int, int], None], ranges: list[tuple[int, int
     if _pool is None or _pool[0] != os.getpid():  # a forked child gets its own pool
         _pool = (os.getpid(), ThreadPoolExecutor(max_workers=1, thread_name_prefix="lesioncurv"))
     futures = [_pool[1].submit(task, i, lo, hi) for i, (lo, hi) in enumerate(ranges[1:], 1)]
-    task(0, *ranges[0])
+    try:
+        task(0, *ranges[0])
+    finally:
+        # wait even when this half failed: the other half writes into arrays (scratch
+        # included) that must not be reused before it is done
+        concurrent.futures.wait(futures)
     for future in futures:
         future.result()
 
