@@ -178,7 +178,10 @@ def weighted_percentiles(
     # from averaging with a value the distribution does not contain.
     positive = w > 0.0
     x, w = x[positive], w[positive]
-    order = np.argsort(x, kind="stable")
+    # numpy's default (SIMD) sort, 5x the stable one here; the order among equal
+    # values does not change the result: they share x, and the cumulative weight at
+    # the end of their run is their total (to rounding, which the tie tolerance absorbs)
+    order = np.argsort(x)
     x, w = x[order], w[order]
     cumulative = np.cumsum(w)
     total_positive = float(cumulative[-1])
