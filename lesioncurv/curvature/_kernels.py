@@ -49,23 +49,41 @@ CURVATURE_CHANNELS = 6
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")
-def _corner_edges(V, F, t, E):
-    """Fill E[k] = x_{k+2} − x_{k+1} for face t."""
-    for k in range(3):
-        a = F[t, (k + 2) % 3]
-        b = F[t, (k + 1) % 3]
-        for i in range(3):
-            E[k, i] = V[a, i] - V[b, i]
+def _face_edges(V, i0, i1, i2):
+    """The edges ``E_k = x_{k+2} − x_{k+1}`` of the face (i0, i1, i2), as nine scalars
+    ``e0x, e0y, e0z, e1x, …, e2z``."""
+    return (
+        V[i2, 0] - V[i1, 0],
+        V[i2, 1] - V[i1, 1],
+        V[i2, 2] - V[i1, 2],
+        V[i0, 0] - V[i2, 0],
+        V[i0, 1] - V[i2, 1],
+        V[i0, 2] - V[i2, 2],
+        V[i1, 0] - V[i0, 0],
+        V[i1, 1] - V[i0, 1],
+        V[i1, 2] - V[i0, 2],
+    )
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")
-def _corner_dot(E, k):
-    """Dot product of the two edges leaving corner k, ``E_{k+2}·(−E_{k+1})``.
+def _face_dots(e0x, e0y, e0z, e1x, e1y, e1z, e2x, e2y, e2z):
+    """The dot product of the two edges leaving each corner, ``E_{k+2}·(−E_{k+1})``
+    (``2A_t·cot φ_tp``), for k = 0, 1, 2.
 
     ``0.0 − x`` turns −0.0 into +0.0: a zero-length edge gives angle 0, not π."""
-    k1 = (k + 1) % 3
-    k2 = (k + 2) % 3
-    return 0.0 - (E[k1, 0] * E[k2, 0] + E[k1, 1] * E[k2, 1] + E[k1, 2] * E[k2, 2])
+    return (
+        0.0 - (e1x * e2x + e1y * e2y + e1z * e2z),
+        0.0 - (e2x * e0x + e2y * e0y + e2z * e0z),
+        0.0 - (e0x * e1x + e0y * e1y + e0z * e1z),
+    )
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")
+def _three_rows(A, i0, i1, i2):
+    """Rows i0, i1, i2 of an (n, 3) array as nine scalars."""
+    return (
+        A[i0, 0], A[i0, 1], A[i0, 2], A[i1, 0], A[i1, 1], A[i1, 2], A[i2, 0], A[i2, 1], A[i2, 2]
+    )  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
@@ -83,16 +101,7 @@ def face_basics(V, F, tol, rule, lo, hi, dbl, fn, degen, areas, dots, acc):
         i0 = F[t, 0]
         i1 = F[t, 1]
         i2 = F[t, 2]
-        # E_k = x_{k+2} − x_{k+1}
-        e0x = V[i2, 0] - V[i1, 0]
-        e0y = V[i2, 1] - V[i1, 1]
-        e0z = V[i2, 2] - V[i1, 2]
-        e1x = V[i0, 0] - V[i2, 0]
-        e1y = V[i0, 1] - V[i2, 1]
-        e1z = V[i0, 2] - V[i2, 2]
-        e2x = V[i1, 0] - V[i0, 0]
-        e2y = V[i1, 1] - V[i0, 1]
-        e2z = V[i1, 2] - V[i0, 2]
+        e0x, e0y, e0z, e1x, e1y, e1z, e2x, e2y, e2z = _face_edges(V, i0, i1, i2)
         nx = e1y * e2z - e1z * e2y
         ny = e1z * e2x - e1x * e2z
         nz = e1x * e2y - e1y * e2x
@@ -105,10 +114,7 @@ def face_basics(V, F, tol, rule, lo, hi, dbl, fn, degen, areas, dots, acc):
         sq1 = e1x * e1x + e1y * e1y + e1z * e1z
         sq2 = e2x * e2x + e2y * e2y + e2z * e2z
         longest = max(max(max(0.0, sq0), sq1), sq2)
-        # corner dot products, as _corner_dot
-        dot0 = 0.0 - (e1x * e2x + e1y * e2y + e1z * e2z)
-        dot1 = 0.0 - (e2x * e0x + e2y * e0y + e2z * e0z)
-        dot2 = 0.0 - (e0x * e1x + e0y * e1y + e0z * e1z)
+        dot0, dot1, dot2 = _face_dots(e0x, e0y, e0z, e1x, e1y, e1z, e2x, e2y, e2z)
         dots[b, 0] = dot0
         dots[b, 1] = dot1
         dots[b, 2] = dot2
@@ -182,11 +188,9 @@ def corner_dots(V, F):
     :func:`face_basics`)."""
     m = F.shape[0]
     out = np.empty((m, 3))
-    E = np.empty((3, 3))
     for t in range(m):
-        _corner_edges(V, F, t, E)
-        for k in range(3):
-            out[t, k] = _corner_dot(E, k)
+        e0x, e0y, e0z, e1x, e1y, e1z, e2x, e2y, e2z = _face_edges(V, F[t, 0], F[t, 1], F[t, 2])
+        out[t, 0], out[t, 1], out[t, 2] = _face_dots(e0x, e0y, e0z, e1x, e1y, e1z, e2x, e2y, e2z)
     return out
 
 
@@ -257,20 +261,8 @@ def projected_angle_arguments(V, F, dbl, degen, vn, lo, hi, solid, y, x, num, de
         i0 = F[t, 0]
         i1 = F[t, 1]
         i2 = F[t, 2]
-        # E_k = x_{k+2} − x_{k+1}
-        e0x = V[i2, 0] - V[i1, 0]
-        e0y = V[i2, 1] - V[i1, 1]
-        e0z = V[i2, 2] - V[i1, 2]
-        e1x = V[i0, 0] - V[i2, 0]
-        e1y = V[i0, 1] - V[i2, 1]
-        e1z = V[i0, 2] - V[i2, 2]
-        e2x = V[i1, 0] - V[i0, 0]
-        e2y = V[i1, 1] - V[i0, 1]
-        e2z = V[i1, 2] - V[i0, 2]
-        # corner dot products, as _corner_dot
-        d0 = 0.0 - (e1x * e2x + e1y * e2y + e1z * e2z)
-        d1 = 0.0 - (e2x * e0x + e2y * e0y + e2z * e0z)
-        d2 = 0.0 - (e0x * e1x + e0y * e1y + e0z * e1z)
+        e0x, e0y, e0z, e1x, e1y, e1z, e2x, e2y, e2z = _face_edges(V, i0, i1, i2)
+        d0, d1, d2 = _face_dots(e0x, e0y, e0z, e1x, e1y, e1z, e2x, e2y, e2z)
         if degen[t]:
             y[b, 0] = dbl[t]
             y[b, 1] = dbl[t]
@@ -285,15 +277,7 @@ def projected_angle_arguments(V, F, dbl, degen, vn, lo, hi, solid, y, x, num, de
         nx = e1y * e2z - e1z * e2y
         ny = e1z * e2x - e1x * e2z
         nz = e1x * e2y - e1y * e2x
-        c0x = vn[i0, 0]
-        c0y = vn[i0, 1]
-        c0z = vn[i0, 2]
-        c1x = vn[i1, 0]
-        c1y = vn[i1, 1]
-        c1z = vn[i1, 2]
-        c2x = vn[i2, 0]
-        c2y = vn[i2, 1]
-        c2z = vn[i2, 2]
+        c0x, c0y, c0z, c1x, c1y, c1z, c2x, c2y, c2z = _three_rows(vn, i0, i1, i2)
         # corner k: edges leaving it e1 = E_{k+2}, e2 = −E_{k+1}
         y[b, 0], x[b, 0] = _projected_corner(
             c0x, c0y, c0z, e2x, e2y, e2z, e1x, e1y, e1z, d0, nx, ny, nz
@@ -382,16 +366,29 @@ def tangent_frame(nx, ny, nz):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")
-def _add_corner(acc, p, wt, Ht, Gt, nN, nh, lb):
-    """Add one corner's transfer terms to vertex p: weight, triangular H and G,
-    barycentric corner mean ``−(n_p·h)/(2 n_p·N_t)`` (where ``n_p·N_t ≠ 0``), L-B term."""
+def _transfer_corner(
+    acc, p, use_tip, projected, dot, cx, cy, cz, dot_a, ax, ay, az, dot_b, bx, by, bz,
+    d2, inv, area, area_weighting, Ht, Gt, fx, fy, fz, hx, hy, hz,
+):  # fmt: skip
+    """Add one corner's transfer terms to vertex p (normal c): its weight φ'_tp (or the tip
+    angle ``atan2(2A_t, dot)`` where ``use_tip``; ``·A_t`` if ``area_weighting``), the
+    weighted triangular H and G, the barycentric corner mean ``−(n_p·h)/(2 n_p·N_t)``
+    (where ``n_p·N_t ≠ 0``) and the L-B term ``cot_a (c·E_a) − cot_b (c·E_b)`` with E_a,
+    E_b the edges ``E_{k+1}``, ``E_{k+2}`` and ``dot_a``, ``dot_b`` their corners' dots."""
+    wt = math.atan2(d2, dot) if use_tip else projected
+    if area_weighting:
+        wt *= area
     acc[p, 0] += wt
     acc[p, 1] += wt * Ht
     acc[p, 2] += wt * Gt
+    nN = (cx * fx + cy * fy + cz * fz) * d2
     if nN != 0.0:
+        nh = cx * hx + cy * hy + cz * hz
         acc[p, 3] += wt * (-nh / (2.0 * nN))
         acc[p, 4] += wt
-    acc[p, 5] += lb
+    acc[p, 5] += (dot_a * inv) * (cx * ax + cy * ay + cz * az) - (dot_b * inv) * (
+        cx * bx + cy * by + cz * bz
+    )
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
@@ -421,38 +418,12 @@ def face_and_vertex_curvatures(
         i0 = F[t, 0]
         i1 = F[t, 1]
         i2 = F[t, 2]
-        p0x = V[i0, 0]
-        p0y = V[i0, 1]
-        p0z = V[i0, 2]
-        p1x = V[i1, 0]
-        p1y = V[i1, 1]
-        p1z = V[i1, 2]
-        p2x = V[i2, 0]
-        p2y = V[i2, 1]
-        p2z = V[i2, 2]
-        c0x = vn[i0, 0]
-        c0y = vn[i0, 1]
-        c0z = vn[i0, 2]
-        c1x = vn[i1, 0]
-        c1y = vn[i1, 1]
-        c1z = vn[i1, 2]
-        c2x = vn[i2, 0]
-        c2y = vn[i2, 1]
-        c2z = vn[i2, 2]
+        c0x, c0y, c0z, c1x, c1y, c1z, c2x, c2y, c2z = _three_rows(vn, i0, i1, i2)
         fx = fn[t, 0]
         fy = fn[t, 1]
         fz = fn[t, 2]
         d2 = dbl[t]
-        # E_k = x_{k+2} − x_{k+1}
-        e0x = p2x - p1x
-        e0y = p2y - p1y
-        e0z = p2z - p1z
-        e1x = p0x - p2x
-        e1y = p0y - p2y
-        e1z = p0z - p2z
-        e2x = p1x - p0x
-        e2y = p1y - p0y
-        e2z = p1z - p0z
+        e0x, e0y, e0z, e1x, e1y, e1z, e2x, e2y, e2z = _face_edges(V, i0, i1, i2)
         inv = 1.0 / d2
         # face frame: u along b − a (= E_2), w = n_t × u
         le = math.sqrt(e2x * e2x + e2y * e2y + e2z * e2z)
@@ -516,62 +487,25 @@ def face_and_vertex_curvatures(
         hx = ((0.0 + (c0y * e0z - c0z * e0y)) + (c1y * e1z - c1z * e1y)) + (c2y * e2z - c2z * e2y)
         hy = ((0.0 + (c0z * e0x - c0x * e0z)) + (c1z * e1x - c1x * e1z)) + (c2z * e2x - c2x * e2z)
         hz = ((0.0 + (c0x * e0y - c0y * e0x)) + (c1x * e1y - c1y * e1x)) + (c2x * e2y - c2y * e2x)
-        # corner dot products (2A_t·cot φ, as _corner_dot); cot = dots·(1/2A_t)
-        d0 = 0.0 - (e1x * e2x + e1y * e2y + e1z * e2z)
-        d1 = 0.0 - (e2x * e0x + e2y * e0y + e2z * e0z)
-        dd2 = 0.0 - (e0x * e1x + e0y * e1y + e0z * e1z)
+        # cot φ = dots·(1/2A_t)
+        d0, d1, dd2 = _face_dots(e0x, e0y, e0z, e1x, e1y, e1z, e2x, e2y, e2z)
         area = 0.5 * d2
-        # corner 0 (edges E_1, E_2)
-        wt = math.atan2(d2, d0) if use_tip[i0] else phi[t, 0]
-        if area_weighting:
-            wt *= area
-        lb = (d1 * inv) * (c0x * e1x + c0y * e1y + c0z * e1z) - (dd2 * inv) * (
-            c0x * e2x + c0y * e2y + c0z * e2z
-        )
-        _add_corner(
-            acc,
-            i0,
-            wt,
-            Ht,
-            Gt,
-            (c0x * fx + c0y * fy + c0z * fz) * d2,
-            c0x * hx + c0y * hy + c0z * hz,
-            lb,
-        )
-        # corner 1 (edges E_2, E_0)
-        wt = math.atan2(d2, d1) if use_tip[i1] else phi[t, 1]
-        if area_weighting:
-            wt *= area
-        lb = (dd2 * inv) * (c1x * e2x + c1y * e2y + c1z * e2z) - (d0 * inv) * (
-            c1x * e0x + c1y * e0y + c1z * e0z
-        )
-        _add_corner(
-            acc,
-            i1,
-            wt,
-            Ht,
-            Gt,
-            (c1x * fx + c1y * fy + c1z * fz) * d2,
-            c1x * hx + c1y * hy + c1z * hz,
-            lb,
-        )
-        # corner 2 (edges E_0, E_1)
-        wt = math.atan2(d2, dd2) if use_tip[i2] else phi[t, 2]
-        if area_weighting:
-            wt *= area
-        lb = (d0 * inv) * (c2x * e0x + c2y * e0y + c2z * e0z) - (d1 * inv) * (
-            c2x * e1x + c2y * e1y + c2z * e1z
-        )
-        _add_corner(
-            acc,
-            i2,
-            wt,
-            Ht,
-            Gt,
-            (c2x * fx + c2y * fy + c2z * fz) * d2,
-            c2x * hx + c2y * hy + c2z * hz,
-            lb,
-        )
+        # corner k: its weight, and the L-B term with the edges E_{k+1}, E_{k+2}
+        _transfer_corner(
+            acc, i0, use_tip[i0], phi[t, 0], d0, c0x, c0y, c0z,
+            d1, e1x, e1y, e1z, dd2, e2x, e2y, e2z,
+            d2, inv, area, area_weighting, Ht, Gt, fx, fy, fz, hx, hy, hz,
+        )  # fmt: skip
+        _transfer_corner(
+            acc, i1, use_tip[i1], phi[t, 1], d1, c1x, c1y, c1z,
+            dd2, e2x, e2y, e2z, d0, e0x, e0y, e0z,
+            d2, inv, area, area_weighting, Ht, Gt, fx, fy, fz, hx, hy, hz,
+        )  # fmt: skip
+        _transfer_corner(
+            acc, i2, use_tip[i2], phi[t, 2], dd2, c2x, c2y, c2z,
+            d0, e0x, e0y, e0z, d1, e1x, e1y, e1z,
+            d2, inv, area, area_weighting, Ht, Gt, fx, fy, fz, hx, hy, hz,
+        )  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
