@@ -26,6 +26,12 @@ def _torus() -> tuple[np.ndarray, np.ndarray]:
     return meshes.torus(60, 30, jitter=0.2, seed=3)
 
 
+def _assert_same_bits(first: dict[str, np.ndarray], second: dict[str, np.ndarray]) -> None:
+    assert first.keys() == second.keys()
+    for key in first:
+        assert np.array_equal(first[key], second[key], equal_nan=True), key
+
+
 def test_split_matches_whole_mesh_to_rounding(monkeypatch: pytest.MonkeyPatch) -> None:
     v, f = _torus()
     whole = curvatures(v, f)
@@ -48,10 +54,8 @@ def test_threads_give_identical_bits() -> None:
     geometry.set_num_threads(2)
     two = curvatures(v, f)
     two_faces = face_curvatures(v, f)
-    for key in one:
-        assert np.array_equal(one[key], two[key], equal_nan=True), key
-    for key in one_faces:
-        assert np.array_equal(one_faces[key], two_faces[key], equal_nan=True), key
+    _assert_same_bits(one, two)
+    _assert_same_bits(one_faces, two_faces)
 
 
 @pytest.mark.usefixtures("split_everything")
@@ -64,10 +68,8 @@ def test_scratch_reuse_does_not_leak_between_calls() -> None:
     # the big call grew the scratch; the small one reuses it, then the big one again
     again_small = curvatures(small_v, small_f)
     again_big = curvatures(big_v, big_f)
-    for key in fresh_small:
-        assert np.array_equal(fresh_small[key], again_small[key], equal_nan=True), key
-    for key in fresh_big:
-        assert np.array_equal(fresh_big[key], again_big[key], equal_nan=True), key
+    _assert_same_bits(fresh_small, again_small)
+    _assert_same_bits(fresh_big, again_big)
     # results are fresh arrays, never views of the scratch
     again_small["H_triangular"][:] = 7.0
     assert not np.array_equal(
