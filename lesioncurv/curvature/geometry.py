@@ -451,13 +451,13 @@ def _mesh_geometry(
     vertex_ranges = split_ranges(n, m)
     # every large array comes from numpy (huge-page advice; see _kernels); the
     # scratch ones from the call's workspace, when there is one
+    # (without one, a fresh workspace: every array is a new allocation)
     work = scratch if scratch is not None else Workspace()
-    face_arrays = work if scratch is not None else Workspace()
-    double_area = face_arrays.array("double_area", (m,))
-    face_normals = face_arrays.array("face_normals", (m, 3))
-    degenerate = face_arrays.array("degenerate", (m,), np.bool_)
-    phi_p = face_arrays.array("projected_tip_angles", (m, 3))
-    solid_angles = face_arrays.array("solid_angles", (m,))
+    double_area = work.array("double_area", (m,))
+    face_normals = work.array("face_normals", (m, 3))
+    degenerate = work.array("degenerate", (m,), np.bool_)
+    phi_p = work.array("projected_tip_angles", (m, 3))
+    solid_angles = work.array("solid_angles", (m,))
     # per split: its own per-vertex sums and cache-sized block buffers
     sums = [
         work.array(f"sums{i}", (n, _k.GEOMETRY_CHANNELS), zero=True) for i in range(len(ranges))
