@@ -12,6 +12,9 @@ import trimesh
 from lesioncurv.descriptors import (
     DEFAULT_SPECTRUM_BINS,
     METHODS,
+    SHAPE_FEATURES,
+    Column,
+    ShapeFeature,
     SpectrumBins,
     curvature_descriptor_names,
     curvature_descriptors,
@@ -258,3 +261,47 @@ def test_rounding_noise_around_zero_counts_as_zero():
         assert exact[key] == jittered[key] or (
             math.isnan(exact[key]) and math.isnan(jittered[key])
         ), key
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"methods": ["triangular"], "percentiles": [], "prefix": "p_"},
+        {"methods": ["vertex", "concentrated"], "percentiles": [0, 2.5, 100]},
+        {"methods": [], "directions": False},
+        {"methods": ["laplace_beltrami"], "directions": False, "alignment_angle_degrees": 10},
+        {
+            "spectrum_bins": {
+                "k1": {"absolute": [-1, 0, 1], "normalised": [-2, 0, 2]},
+                "G": {"normalised": [0, 1]},
+                "curvedness": SpectrumBins(absolute=(0.0, 0.5, 1.0)),
+            },
+            "flat_tolerance": 0.0,
+        },
+    ],
+)
+def test_described_columns_are_the_computed_keys(options):
+    """Columns and values come from one walk: the descriptions match every lesion's keys."""
+    columns = describe_curvature_columns(**options)
+    names = [column.name for column in columns]
+    assert len(set(names)) == len(names)
+    assert all(column.unit and column.meaning for column in columns)
+    _, fields, area = _sphere_fields(subdivisions=2)
+    empty = {k: v[:0] for k, v in fields.items()}
+    for lesion_fields, lesion_area, r_eq in ((fields, area, R), (empty, area[:0], float("nan"))):
+        row = _row(lesion_fields, lesion_area, r_eq=r_eq, **options)
+        assert list(row) == names
+        assert all(isinstance(value, float) for value in row.values())
+        n_nan = sum(math.isnan(value) for value in list(row.values())[:-1])
+        assert row[names[-1]] == n_nan
+
+
+def test_shape_columns_are_the_computed_keys():
+    mesh, _, _ = _sphere_fields(subdivisions=2)
+    features = shape_features(
+        mesh.vertices, mesh.faces, voxel_centres=mesh.vertices, voxel_volume=1.0, prefix="s_"
+    )
+    assert list(features) == ["s_" + column.name for column in SHAPE_FEATURES]
+    assert list(features) == shape_feature_names(prefix="s_")
+    assert ShapeFeature is Column

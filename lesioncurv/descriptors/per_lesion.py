@@ -5,7 +5,9 @@ The curvature engine returns per-vertex arrays (``H_triangular``,
 keys depend only on the configuration (methods, percentiles, spectrum bins,
 prefix), never on the data, so every lesion of a cohort has the same columns.
 :func:`curvature_descriptor_names` lists them without computing anything, and
-:func:`describe_curvature_columns` adds the unit and meaning of each.
+:func:`describe_curvature_columns` adds the unit and meaning of each. All three
+walk the same descriptor groups, each of which declares its columns beside the
+code that computes their values, so names and values cannot disagree.
 
 Column scheme (``{p}`` the prefix, ``{m}`` a method, ``{q}`` a quantity):
 
@@ -59,8 +61,12 @@ selected method, raises :class:`lesioncurv.errors.ConfigError`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import math
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
+from itertools import chain
+from types import MappingProxyType
 from typing import NamedTuple
 
 import numpy as np
@@ -78,6 +84,7 @@ from lesioncurv.descriptors.classes import (
     gaussian_sign_fractions,
     shape_index_fractions,
 )
+from lesioncurv.descriptors.columns import Column
 from lesioncurv.descriptors.directions import (
     DEFAULT_ALIGNMENT_ANGLE_DEGREES,
     slice_axis_alignment,
@@ -238,14 +245,6 @@ DEFAULT_SPECTRUM_BINS: dict[str, SpectrumBins] = {
 }
 
 
-class Column(NamedTuple):
-    """Name, unit and meaning of one descriptor column."""
-
-    name: str
-    unit: str
-    meaning: str
-
-
 @dataclass(frozen=True)
 class _Options:
     methods: tuple[str, ...]
@@ -334,257 +333,7 @@ def _options(
 
 
 # ---------------------------------------------------------------------------
-# Column plan (names, units, meanings) — shared by the names and the values.
-# ---------------------------------------------------------------------------
-
-_MOMENT_MEANINGS = {
-    "mean": "area-weighted mean",
-    "sd": "area-weighted standard deviation (population)",
-    "skewness": "area-weighted skewness m3/m2^1.5 (0 for a point mass)",
-    "kurtosis": "area-weighted EXCESS kurtosis m4/m2² − 3 (0 for a normal or a point mass)",
-}
-
-
-def _norm_factor_text(quantity: Quantity) -> str:
-    return "× R_eq²" if quantity.size_power == 2 else "× R_eq"
-
-
-def _spectrum_axes(quantity: Quantity, bins: SpectrumBins) -> list[tuple[str, tuple[float, ...]]]:
-    if quantity.size_power == 0:
-        return [("", bins.absolute)] if bins.absolute else []
-    axes = []
-    if bins.absolute:
-        axes.append(("abs_", bins.absolute))
-    if bins.normalised:
-        axes.append(("norm_", bins.normalised))
-    return axes
-
-
-def _method_columns(method: CurvatureMethod, o: _Options) -> list[Column]:
-    p = o.prefix + method.name + "_"
-    cols: list[Column] = []
-    for qname in method.quantities:
-        q = QUANTITIES[qname]
-        what = f"{q.meaning}, {method.name}"
-        for key in ("mean", "sd", "skewness", "kurtosis"):
-            cols.append(
-                Column(
-                    f"{p}{qname}_{key}",
-                    "1" if key in ("skewness", "kurtosis") else q.unit,
-                    f"{_MOMENT_MEANINGS[key]} of {what}",
-                )
-            )
-        for level in o.percentiles:
-            cols.append(
-                Column(
-                    f"{p}{qname}_{percentile_label(level)}",
-                    q.unit,
-                    f"area-weighted {level:g}th percentile of {what}",
-                )
-            )
-        if q.size_power:
-            factor = _norm_factor_text(q)
-            for key in ("mean", "sd"):
-                cols.append(
-                    Column(
-                        f"{p}{qname}_norm_{key}",
-                        "1",
-                        f"{_MOMENT_MEANINGS[key]} of {qname} {factor}, {method.name}",
-                    )
-                )
-            for level in o.percentiles:
-                cols.append(
-                    Column(
-                        f"{p}{qname}_norm_{percentile_label(level)}",
-                        "1",
-                        f"area-weighted {level:g}th percentile of {qname} {factor}, {method.name}",
-                    )
-                )
-        cols.append(
-            Column(
-                f"{p}{qname}_n_nonfinite",
-                "1",
-                f"vertices whose {qname} ({method.name}) or area is NaN/inf, excluded",
-            )
-        )
-    if method.H is not None:
-        cols += [
-            Column(f"{p}H_integral", "mm", f"∫H dA, {method.name} (sphere: 4πR)"),
-            Column(f"{p}H_integral_norm", "1", f"∫H dA / R_eq, {method.name} (sphere: 4π)"),
-            Column(f"{p}H_abs_integral", "mm", f"∫|H| dA, {method.name}"),
-            Column(f"{p}H_abs_integral_norm", "1", f"∫|H| dA / R_eq, {method.name}"),
-        ]
-    if method.G is not None:
-        cols += [
-            Column(
-                f"{p}G_integral", "1", f"∫G dA, {method.name} (Gauss–Bonnet: gauss_bonnet_2pi_chi)"
-            ),
-            Column(
-                f"{p}intrinsic_curvature_index",
-                "1",
-                f"Σ_(G>0) A·G / 4π, {method.name} (FreeSurfer ICI; sphere: 1)",
-            ),
-        ]
-    if method.k1 is not None:
-        cols += [
-            Column(f"{p}bending_energy", "1", f"∫(k1² + k2²) dA, {method.name} (sphere: 8π)"),
-            Column(
-                f"{p}folding_index",
-                "1",
-                f"Σ A·|k_major|(|k_major| − |k_minor|) / 4π, {method.name} "
-                "(FreeSurfer FI; sphere: 0)",
-            ),
-        ]
-        bounds = ["−1", "−5/8", "−3/8", "−1/8", "1/8", "3/8", "5/8", "1"]
-        for i, name in enumerate(SHAPE_INDEX_CLASSES):
-            left = "[" if i < 3 or name == "saddle" else "("
-            right = ")" if i < 3 else "]"
-            cols.append(
-                Column(
-                    f"{p}class_{name}_fraction",
-                    "1",
-                    f"area fraction with shape index in {left}{bounds[i]}, "
-                    f"{bounds[i + 1]}{right} ({name}), {method.name}",
-                )
-            )
-    if method.G is not None:
-        tol = f"{o.flat_tolerance:g}"
-        sign_meaning = {
-            "elliptic": f"kappa_G·R_eq ≥ {tol}",
-            "hyperbolic": f"kappa_G·R_eq ≤ −{tol}",
-            "flat": f"|kappa_G|·R_eq < {tol}",
-        }
-        for name in GAUSSIAN_SIGN_CLASSES:
-            cols.append(
-                Column(
-                    f"{p}class_{name}_fraction",
-                    "1",
-                    f"area fraction with {sign_meaning[name]} ({name}), {method.name}",
-                )
-            )
-    for qname in method.quantities:
-        if qname not in o.spectrum_bins:
-            continue
-        q = QUANTITIES[qname]
-        for axis, edges in _spectrum_axes(q, o.spectrum_bins[qname]):
-            if axis == "norm_":
-                axis_text = f"{qname} {_norm_factor_text(q)}"
-            else:
-                axis_text = f"{qname} in {q.unit}" if q.unit != "1" else qname
-            for label, interval in zip(bin_labels(edges), bin_intervals(edges), strict=True):
-                cols.append(
-                    Column(
-                        f"{p}{qname}_spectrum_{axis}{label}",
-                        "1",
-                        f"area fraction with {axis_text}: {interval}, {method.name}",
-                    )
-                )
-    return cols
-
-
-def _plan(o: _Options) -> list[Column]:
-    p = o.prefix
-    cols = [
-        Column(f"{p}n_vertices", "1", "number of mesh vertices given to the descriptors"),
-        Column(f"{p}vertex_area_total", "mm²", "sum of the per-vertex areas (the weights)"),
-        Column(
-            f"{p}normalisation_radius",
-            "mm",
-            "R_eq used for the size-normalised (norm) columns; NaN/≤0 makes them NaN",
-        ),
-        Column(
-            f"{p}gauss_bonnet_2pi_chi",
-            "1",
-            "2π·χ of the mesh, what every ∫G dA should equal on a closed surface",
-        ),
-    ]
-    for name in o.methods:
-        cols += _method_columns(METHODS[name], o)
-    if o.directions:
-        angle = f"{o.alignment_angle_degrees:g}"
-        cols += [
-            Column(
-                f"{p}principal_direction_slice_mean_abs_cos",
-                "1",
-                "area-weighted mean |v·e_slice| of the principal direction v "
-                "(isotropic: 0.5; terraces: → 1)",
-            ),
-            Column(
-                f"{p}principal_direction_slice_aligned_fraction",
-                "1",
-                f"area fraction whose principal direction is within {angle}° of the slice axis "
-                "(isotropic: 1 − cos angle)",
-            ),
-            Column(
-                f"{p}principal_direction_n_invalid",
-                "1",
-                "vertices whose principal direction is zero or non-finite, excluded",
-            ),
-        ]
-    cols.append(Column(f"{p}n_nan_descriptors", "1", "number of NaN values in the other columns"))
-    return cols
-
-
-def describe_curvature_columns(
-    *,
-    methods: Sequence[str] = DEFAULT_METHODS,
-    percentiles: Sequence[float] = DEFAULT_PERCENTILES,
-    spectrum_bins: Mapping[str, object] = DEFAULT_SPECTRUM_BINS,
-    flat_tolerance: float = DEFAULT_FLAT_TOLERANCE,
-    directions: bool = True,
-    alignment_angle_degrees: float = DEFAULT_ALIGNMENT_ANGLE_DEGREES,
-    prefix: str = "",
-) -> list[Column]:
-    """Return ``(name, unit, meaning)`` of every column of :func:`curvature_descriptors`.
-
-    Takes the same configuration keywords as :func:`curvature_descriptors`;
-    computes nothing.
-    """
-    return _plan(
-        _options(
-            methods=methods,
-            percentiles=percentiles,
-            spectrum_bins=spectrum_bins,
-            flat_tolerance=flat_tolerance,
-            directions=directions,
-            alignment_angle_degrees=alignment_angle_degrees,
-            prefix=prefix,
-        )
-    )
-
-
-def curvature_descriptor_names(
-    *,
-    methods: Sequence[str] = DEFAULT_METHODS,
-    percentiles: Sequence[float] = DEFAULT_PERCENTILES,
-    spectrum_bins: Mapping[str, object] = DEFAULT_SPECTRUM_BINS,
-    flat_tolerance: float = DEFAULT_FLAT_TOLERANCE,
-    directions: bool = True,
-    alignment_angle_degrees: float = DEFAULT_ALIGNMENT_ANGLE_DEGREES,
-    prefix: str = "",
-) -> list[str]:
-    """Return the ordered column names of :func:`curvature_descriptors` for a configuration.
-
-    For the CSV header and ``docs/features.md``; computes nothing. The names
-    depend only on the arguments, which are those of
-    :func:`curvature_descriptors` (without the data).
-    """
-    return [
-        column.name
-        for column in describe_curvature_columns(
-            methods=methods,
-            percentiles=percentiles,
-            spectrum_bins=spectrum_bins,
-            flat_tolerance=flat_tolerance,
-            directions=directions,
-            alignment_angle_degrees=alignment_angle_degrees,
-            prefix=prefix,
-        )
-    ]
-
-
-# ---------------------------------------------------------------------------
-# Values
+# Per-vertex quantities of one method
 # ---------------------------------------------------------------------------
 
 
@@ -640,64 +389,471 @@ def _method_quantities(
     return values
 
 
-def _method_values(
+# ---------------------------------------------------------------------------
+# The row: one walk over the descriptor groups. Each group yields its columns
+# and, when given a lesion, each column's value beside it; without a lesion it
+# computes nothing and the values are None. The column list and the values are
+# thus the same walk and cannot disagree.
+# ---------------------------------------------------------------------------
+
+#: One column of the row and its value (None when only the columns are wanted).
+_Entry = tuple[Column, float | None]
+
+
+class _Lesion(NamedTuple):
+    """What the values of the walk are computed from."""
+
+    fields: Mapping[str, np.ndarray]
+    area: np.ndarray
+    r_eq: float
+    euler_characteristic: int
+    slice_axis: np.ndarray | None
+    #: Per-vertex quantities of the method being walked (none outside a method).
+    quantities: Mapping[str, np.ndarray] = MappingProxyType({})
+
+    @property
+    def size_ok(self) -> bool:
+        """Whether R_eq is a positive finite number (else the ``norm`` columns are NaN)."""
+        return bool(np.isfinite(self.r_eq) and self.r_eq > 0.0)
+
+    def norm_factor(self, quantity: Quantity) -> float:
+        """Return ``R_eq ** size_power`` of the quantity, NaN when R_eq is not usable."""
+        return self.r_eq**quantity.size_power if self.size_ok else np.nan
+
+
+def _pick(
+    values: Mapping[str, float] | None, key: str, factor: float | None = None
+) -> float | None:
+    """Return ``values[key]`` (times ``factor``), or None when there are no values."""
+    if values is None:
+        return None
+    return values[key] if factor is None else values[key] * factor
+
+
+_MOMENT_MEANINGS = {
+    "mean": "area-weighted mean",
+    "sd": "area-weighted standard deviation (population)",
+    "skewness": "area-weighted skewness m3/m2^1.5 (0 for a point mass)",
+    "kurtosis": "area-weighted EXCESS kurtosis m4/m2² − 3 (0 for a normal or a point mass)",
+}
+_SCALE_FREE_MOMENTS = ("skewness", "kurtosis")
+
+
+def _norm_factor_text(quantity: Quantity) -> str:
+    return "× R_eq²" if quantity.size_power == 2 else "× R_eq"
+
+
+def _moments(
+    stem: str, quantity: Quantity, what: str, stats: Mapping[str, float] | None
+) -> Iterator[_Entry]:
+    for key, meaning in _MOMENT_MEANINGS.items():
+        unit = "1" if key in _SCALE_FREE_MOMENTS else quantity.unit
+        yield Column(f"{stem}_{key}", unit, f"{meaning} of {what}"), _pick(stats, key)
+
+
+def _percentiles(
+    stem: str,
+    unit: str,
+    what: str,
+    levels: Sequence[float],
+    stats: Mapping[str, float] | None,
+    factor: float | None = None,
+) -> Iterator[_Entry]:
+    for level in levels:
+        label = percentile_label(level)
+        meaning = f"area-weighted {level:g}th percentile of {what}"
+        yield Column(f"{stem}_{label}", unit, meaning), _pick(stats, label, factor)
+
+
+def _normalised_twins(
+    stem: str,
+    quantity: Quantity,
     method: CurvatureMethod,
-    quantities: dict[str, np.ndarray],
-    area: np.ndarray,
-    r_eq: float,
-    o: _Options,
-) -> dict[str, float]:
-    p = o.prefix + method.name + "_"
-    out: dict[str, float] = {}
-    size_ok = bool(np.isfinite(r_eq) and r_eq > 0.0)
-    for qname in method.quantities:
-        q = QUANTITIES[qname]
-        stats = area_weighted_statistics(quantities[qname], area, percentiles=o.percentiles)
-        for key, value in stats.items():
-            if key != "n_valid":
-                out[f"{p}{qname}_{key}"] = value
-        if q.size_power:
-            # mean, sd and percentiles scale with a positive factor; no re-sorting needed.
-            factor = r_eq**q.size_power if size_ok else np.nan
-            for key in ["mean", "sd", *(percentile_label(level) for level in o.percentiles)]:
-                out[f"{p}{qname}_norm_{key}"] = stats[key] * factor
-    if method.H is not None:
-        H = quantities["H"]
-        for suffix, absolute in (("H_integral", False), ("H_abs_integral", True)):
-            value = mean_curvature_integral(H, area, absolute=absolute)
-            out[f"{p}{suffix}"] = value
-            out[f"{p}{suffix}_norm"] = value / r_eq if size_ok else np.nan
-    if method.G is not None:
-        out[f"{p}G_integral"] = gaussian_curvature_integral(quantities["G"], area)
-        out[f"{p}intrinsic_curvature_index"] = intrinsic_curvature_index(quantities["G"], area)
-    if method.k1 is not None:
-        k1, k2 = quantities["k1"], quantities["k2"]
-        out[f"{p}bending_energy"] = bending_energy(k1, k2, area)
-        out[f"{p}folding_index"] = folding_index(k1, k2, area)
-        for name, value in shape_index_fractions(quantities["shape_index"], area).items():
-            out[f"{p}class_{name}_fraction"] = value
-    if method.G is not None:
-        fractions = gaussian_sign_fractions(
-            quantities["kappa_G"], area, r_eq=r_eq, tolerance=o.flat_tolerance
+    levels: Sequence[float],
+    stats: Mapping[str, float] | None,
+    factor: float | None,
+) -> Iterator[_Entry]:
+    # mean, sd and percentiles scale with a positive factor (no re-sorting needed);
+    # skewness and kurtosis are scale-free, and a dimensionless quantity has no twin.
+    if not quantity.size_power:
+        return
+    what = f"{quantity.name} {_norm_factor_text(quantity)}, {method.name}"
+    for key in ("mean", "sd"):
+        meaning = f"{_MOMENT_MEANINGS[key]} of {what}"
+        yield Column(f"{stem}_norm_{key}", "1", meaning), _pick(stats, key, factor)
+    yield from _percentiles(f"{stem}_norm", "1", what, levels, stats, factor)
+
+
+def _quantity_statistics(
+    method: CurvatureMethod, name: str, o: _Options, lesion: _Lesion | None
+) -> Iterator[_Entry]:
+    quantity = QUANTITIES[name]
+    stem = f"{o.prefix}{method.name}_{name}"
+    what = f"{quantity.meaning}, {method.name}"
+    stats, factor = None, None
+    if lesion is not None:
+        stats = area_weighted_statistics(
+            lesion.quantities[name], lesion.area, percentiles=o.percentiles
         )
-        for name, value in fractions.items():
-            out[f"{p}class_{name}_fraction"] = value
-    for qname in method.quantities:
-        if qname not in o.spectrum_bins:
+        factor = lesion.norm_factor(quantity)
+    yield from _moments(stem, quantity, what, stats)
+    yield from _percentiles(stem, quantity.unit, what, o.percentiles, stats)
+    yield from _normalised_twins(stem, quantity, method, o.percentiles, stats, factor)
+    excluded = f"vertices whose {name} ({method.name}) or area is NaN/inf, excluded"
+    yield Column(f"{stem}_n_nonfinite", "1", excluded), _pick(stats, "n_nonfinite")
+
+
+def _integral(
+    lesion: _Lesion | None, integrand: Callable[..., float], *quantities: str
+) -> float | None:
+    if lesion is None:
+        return None
+    return integrand(*(lesion.quantities[name] for name in quantities), lesion.area)
+
+
+def _per_radius(value: float | None, lesion: _Lesion | None) -> float | None:
+    if value is None or lesion is None:
+        return None
+    return value / lesion.r_eq if lesion.size_ok else np.nan
+
+
+def _mean_curvature_integrals(p: str, m: str, lesion: _Lesion | None) -> Iterator[_Entry]:
+    signed = _integral(lesion, mean_curvature_integral, "H")
+    unsigned = _integral(lesion, partial(mean_curvature_integral, absolute=True), "H")
+    yield Column(f"{p}H_integral", "mm", f"∫H dA, {m} (sphere: 4πR)"), signed
+    yield (
+        Column(f"{p}H_integral_norm", "1", f"∫H dA / R_eq, {m} (sphere: 4π)"),
+        _per_radius(signed, lesion),
+    )
+    yield Column(f"{p}H_abs_integral", "mm", f"∫|H| dA, {m}"), unsigned
+    yield (
+        Column(f"{p}H_abs_integral_norm", "1", f"∫|H| dA / R_eq, {m}"),
+        _per_radius(unsigned, lesion),
+    )
+
+
+def _integrals(method: CurvatureMethod, o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
+    p, m = f"{o.prefix}{method.name}_", method.name
+    if method.H is not None:
+        yield from _mean_curvature_integrals(p, m, lesion)
+    if method.G is not None:
+        yield (
+            Column(f"{p}G_integral", "1", f"∫G dA, {m} (Gauss–Bonnet: gauss_bonnet_2pi_chi)"),
+            _integral(lesion, gaussian_curvature_integral, "G"),
+        )
+        yield (
+            Column(
+                f"{p}intrinsic_curvature_index",
+                "1",
+                f"Σ_(G>0) A·G / 4π, {m} (FreeSurfer ICI; sphere: 1)",
+            ),
+            _integral(lesion, intrinsic_curvature_index, "G"),
+        )
+    if method.k1 is not None:
+        yield (
+            Column(f"{p}bending_energy", "1", f"∫(k1² + k2²) dA, {m} (sphere: 8π)"),
+            _integral(lesion, bending_energy, "k1", "k2"),
+        )
+        yield (
+            Column(
+                f"{p}folding_index",
+                "1",
+                f"Σ A·|k_major|(|k_major| − |k_minor|) / 4π, {m} (FreeSurfer FI; sphere: 0)",
+            ),
+            _integral(lesion, folding_index, "k1", "k2"),
+        )
+
+
+#: Bounds of the shape-index classes as the column meanings write them.
+_SHAPE_INDEX_BOUND_TEXT = ("−1", "−5/8", "−3/8", "−1/8", "1/8", "3/8", "5/8", "1")
+
+
+def _shape_classes(
+    method: CurvatureMethod, o: _Options, lesion: _Lesion | None
+) -> Iterator[_Entry]:
+    if method.k1 is None:
+        return
+    fractions = None
+    if lesion is not None:
+        fractions = shape_index_fractions(lesion.quantities["shape_index"], lesion.area)
+    bounds = _SHAPE_INDEX_BOUND_TEXT
+    for i, name in enumerate(SHAPE_INDEX_CLASSES):
+        left = "[" if i < 3 or name == "saddle" else "("
+        right = ")" if i < 3 else "]"
+        interval = f"{left}{bounds[i]}, {bounds[i + 1]}{right}"
+        yield (
+            Column(
+                f"{o.prefix}{method.name}_class_{name}_fraction",
+                "1",
+                f"area fraction with shape index in {interval} ({name}), {method.name}",
+            ),
+            _pick(fractions, name),
+        )
+
+
+def _sign_classes(method: CurvatureMethod, o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
+    if method.G is None:
+        return
+    fractions = None
+    if lesion is not None:
+        fractions = gaussian_sign_fractions(
+            lesion.quantities["kappa_G"], lesion.area, r_eq=lesion.r_eq, tolerance=o.flat_tolerance
+        )
+    tol = f"{o.flat_tolerance:g}"
+    sign_meaning = {
+        "elliptic": f"kappa_G·R_eq ≥ {tol}",
+        "hyperbolic": f"kappa_G·R_eq ≤ −{tol}",
+        "flat": f"|kappa_G|·R_eq < {tol}",
+    }
+    for name in GAUSSIAN_SIGN_CLASSES:
+        yield (
+            Column(
+                f"{o.prefix}{method.name}_class_{name}_fraction",
+                "1",
+                f"area fraction with {sign_meaning[name]} ({name}), {method.name}",
+            ),
+            _pick(fractions, name),
+        )
+
+
+def _spectrum_axes(quantity: Quantity, bins: SpectrumBins) -> list[tuple[str, tuple[float, ...]]]:
+    if quantity.size_power == 0:
+        return [("", bins.absolute)] if bins.absolute else []
+    axes = []
+    if bins.absolute:
+        axes.append(("abs_", bins.absolute))
+    if bins.normalised:
+        axes.append(("norm_", bins.normalised))
+    return axes
+
+
+def _spectrum_mass(
+    lesion: _Lesion, quantity: Quantity, axis: str, edges: tuple[float, ...]
+) -> list[float]:
+    values = lesion.quantities[quantity.name]
+    if axis == "norm_":
+        if not lesion.size_ok:
+            return [np.nan] * (len(edges) + 1)
+        values = values * lesion.norm_factor(quantity)
+    return area_histogram(values, lesion.area, edges=edges).tolist()
+
+
+def _spectrum(
+    stem: str,
+    method: CurvatureMethod,
+    quantity: Quantity,
+    axis: str,
+    edges: tuple[float, ...],
+    lesion: _Lesion | None,
+) -> Iterator[_Entry]:
+    if axis == "norm_":
+        axis_text = f"{quantity.name} {_norm_factor_text(quantity)}"
+    elif quantity.unit != "1":
+        axis_text = f"{quantity.name} in {quantity.unit}"
+    else:
+        axis_text = quantity.name
+    mass = None if lesion is None else _spectrum_mass(lesion, quantity, axis, edges)
+    labelled = zip(bin_labels(edges), bin_intervals(edges), strict=True)
+    for i, (label, interval) in enumerate(labelled):
+        yield (
+            Column(
+                f"{stem}{axis}{label}",
+                "1",
+                f"area fraction with {axis_text}: {interval}, {method.name}",
+            ),
+            None if mass is None else mass[i],
+        )
+
+
+def _spectra(method: CurvatureMethod, o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
+    for name in method.quantities:
+        if name not in o.spectrum_bins:
             continue
-        q = QUANTITIES[qname]
-        for axis, edges in _spectrum_axes(q, o.spectrum_bins[qname]):
-            if axis == "norm_":
-                if size_ok:
-                    scaled = quantities[qname] * r_eq**q.size_power
-                    mass = area_histogram(scaled, area, edges=edges)
-                else:
-                    mass = np.full(len(edges) + 1, np.nan)
-            else:
-                mass = area_histogram(quantities[qname], area, edges=edges)
-            for label, value in zip(bin_labels(edges), mass.tolist(), strict=True):
-                out[f"{p}{qname}_spectrum_{axis}{label}"] = value
-    return out
+        quantity = QUANTITIES[name]
+        stem = f"{o.prefix}{method.name}_{name}_spectrum_"
+        for axis, edges in _spectrum_axes(quantity, o.spectrum_bins[name]):
+            yield from _spectrum(stem, method, quantity, axis, edges, lesion)
+
+
+def _header(o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
+    p = o.prefix
+    yield (
+        Column(f"{p}n_vertices", "1", "number of mesh vertices given to the descriptors"),
+        None if lesion is None else float(lesion.area.shape[0]),
+    )
+    yield (
+        Column(f"{p}vertex_area_total", "mm²", "sum of the per-vertex areas (the weights)"),
+        None if lesion is None else float(np.sum(lesion.area[np.isfinite(lesion.area)])),
+    )
+    yield (
+        Column(
+            f"{p}normalisation_radius",
+            "mm",
+            "R_eq used for the size-normalised (norm) columns; NaN/≤0 makes them NaN",
+        ),
+        None if lesion is None else lesion.r_eq,
+    )
+    yield (
+        Column(
+            f"{p}gauss_bonnet_2pi_chi",
+            "1",
+            "2π·χ of the mesh, what every ∫G dA should equal on a closed surface",
+        ),
+        None if lesion is None else 2.0 * np.pi * float(lesion.euler_characteristic),
+    )
+
+
+def _alignment(o: _Options, lesion: _Lesion) -> dict[str, float]:
+    if lesion.slice_axis is None:
+        raise ConfigError(
+            "directions=True needs slice_axis (the lesion's k-axis direction in world "
+            "coordinates); pass directions=False to leave the alignment columns out"
+        )
+    if "principal_direction" not in lesion.fields:
+        raise ConfigError(
+            "directions=True needs the per-vertex field 'principal_direction', which the "
+            f"curvature fields do not hold (they hold {sorted(lesion.fields)})"
+        )
+    directions = np.zeros((0, 3))
+    if lesion.area.shape[0]:
+        directions = np.asarray(lesion.fields["principal_direction"], dtype=np.float64)
+        directions = directions.reshape(-1, 3)
+    return slice_axis_alignment(
+        directions,
+        lesion.area,
+        slice_axis=np.asarray(lesion.slice_axis, dtype=np.float64),
+        angle_degrees=o.alignment_angle_degrees,
+    )
+
+
+def _directions(o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
+    if not o.directions:
+        return
+    p = o.prefix
+    alignment = None if lesion is None else _alignment(o, lesion)
+    yield (
+        Column(
+            f"{p}principal_direction_slice_mean_abs_cos",
+            "1",
+            "area-weighted mean |v·e_slice| of the principal direction v "
+            "(isotropic: 0.5; terraces: → 1)",
+        ),
+        _pick(alignment, "mean_abs_cos"),
+    )
+    yield (
+        Column(
+            f"{p}principal_direction_slice_aligned_fraction",
+            "1",
+            f"area fraction whose principal direction is within {o.alignment_angle_degrees:g}° "
+            "of the slice axis (isotropic: 1 − cos angle)",
+        ),
+        _pick(alignment, "aligned_fraction"),
+    )
+    yield (
+        Column(
+            f"{p}principal_direction_n_invalid",
+            "1",
+            "vertices whose principal direction is zero or non-finite, excluded",
+        ),
+        _pick(alignment, "n_invalid"),
+    )
+
+
+def _method(method: CurvatureMethod, o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
+    if lesion is not None:
+        n = lesion.area.shape[0]
+        quantities = _method_quantities(method, lesion.fields, n, lesion.r_eq)
+        lesion = lesion._replace(quantities=quantities)
+    for name in method.quantities:
+        yield from _quantity_statistics(method, name, o, lesion)
+    yield from _integrals(method, o, lesion)
+    yield from _shape_classes(method, o, lesion)
+    yield from _sign_classes(method, o, lesion)
+    yield from _spectra(method, o, lesion)
+
+
+def _walk(o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
+    """Yield every column of the row in order, with its float value when given a lesion."""
+    groups = chain(
+        _header(o, lesion),
+        *(_method(METHODS[name], o, lesion) for name in o.methods),
+        _directions(o, lesion),
+    )
+    n_nan = 0
+    for column, value in groups:
+        if value is not None:
+            value = float(value)
+            n_nan += math.isnan(value)
+        yield column, value
+    yield (
+        Column(f"{o.prefix}n_nan_descriptors", "1", "number of NaN values in the other columns"),
+        None if lesion is None else float(n_nan),
+    )
+
+
+# ---------------------------------------------------------------------------
+# Public entry points
+# ---------------------------------------------------------------------------
+
+
+def describe_curvature_columns(
+    *,
+    methods: Sequence[str] = DEFAULT_METHODS,
+    percentiles: Sequence[float] = DEFAULT_PERCENTILES,
+    spectrum_bins: Mapping[str, object] = DEFAULT_SPECTRUM_BINS,
+    flat_tolerance: float = DEFAULT_FLAT_TOLERANCE,
+    directions: bool = True,
+    alignment_angle_degrees: float = DEFAULT_ALIGNMENT_ANGLE_DEGREES,
+    prefix: str = "",
+) -> list[Column]:
+    """Return ``(name, unit, meaning)`` of every column of :func:`curvature_descriptors`.
+
+    Takes the same configuration keywords as :func:`curvature_descriptors`;
+    computes nothing.
+    """
+    plan = _walk(
+        _options(
+            methods=methods,
+            percentiles=percentiles,
+            spectrum_bins=spectrum_bins,
+            flat_tolerance=flat_tolerance,
+            directions=directions,
+            alignment_angle_degrees=alignment_angle_degrees,
+            prefix=prefix,
+        ),
+        None,
+    )
+    return [column for column, _ in plan]
+
+
+def curvature_descriptor_names(
+    *,
+    methods: Sequence[str] = DEFAULT_METHODS,
+    percentiles: Sequence[float] = DEFAULT_PERCENTILES,
+    spectrum_bins: Mapping[str, object] = DEFAULT_SPECTRUM_BINS,
+    flat_tolerance: float = DEFAULT_FLAT_TOLERANCE,
+    directions: bool = True,
+    alignment_angle_degrees: float = DEFAULT_ALIGNMENT_ANGLE_DEGREES,
+    prefix: str = "",
+) -> list[str]:
+    """Return the ordered column names of :func:`curvature_descriptors` for a configuration.
+
+    For the CSV header and ``docs/features.md``; computes nothing. The names
+    depend only on the arguments, which are those of
+    :func:`curvature_descriptors` (without the data).
+    """
+    return [
+        column.name
+        for column in describe_curvature_columns(
+            methods=methods,
+            percentiles=percentiles,
+            spectrum_bins=spectrum_bins,
+            flat_tolerance=flat_tolerance,
+            directions=directions,
+            alignment_angle_degrees=alignment_angle_degrees,
+            prefix=prefix,
+        )
+    ]
 
 
 def curvature_descriptors(
@@ -768,44 +924,15 @@ def curvature_descriptors(
     area = np.asarray(vertex_area, dtype=np.float64)
     if area.ndim != 1:
         raise MeshError(f"<array>: vertex_area must be 1-D, got shape {area.shape}")
-    n = area.shape[0]
-    r = float(r_eq)
-    p = o.prefix
-    values: dict[str, float] = {
-        f"{p}n_vertices": float(n),
-        f"{p}vertex_area_total": float(np.sum(area[np.isfinite(area)])),
-        f"{p}normalisation_radius": r,
-        f"{p}gauss_bonnet_2pi_chi": 2.0 * np.pi * float(euler_characteristic),
-    }
-    for name in o.methods:
-        method = METHODS[name]
-        quantities = _method_quantities(method, fields, n, r)
-        values.update(_method_values(method, quantities, area, r, o))
-    if o.directions:
-        if slice_axis is None:
-            raise ConfigError(
-                "directions=True needs slice_axis (the lesion's k-axis direction in world "
-                "coordinates); pass directions=False to leave the alignment columns out"
-            )
-        if "principal_direction" not in fields:
-            raise ConfigError(
-                "directions=True needs the per-vertex field 'principal_direction', which the "
-                f"curvature fields do not hold (they hold {sorted(fields)})"
-            )
-        alignment = slice_axis_alignment(
-            np.asarray(fields["principal_direction"], dtype=np.float64).reshape(-1, 3)
-            if n
-            else np.zeros((0, 3)),
-            area,
-            slice_axis=np.asarray(slice_axis, dtype=np.float64),
-            angle_degrees=o.alignment_angle_degrees,
-        )
-        values[f"{p}principal_direction_slice_mean_abs_cos"] = alignment["mean_abs_cos"]
-        values[f"{p}principal_direction_slice_aligned_fraction"] = alignment["aligned_fraction"]
-        values[f"{p}principal_direction_n_invalid"] = alignment["n_invalid"]
-    names = [column.name for column in _plan(o)]
-    row = {name: float(values[name]) for name in names[:-1]}
-    row[names[-1]] = float(sum(1 for v in row.values() if np.isnan(v)))
-    if len(row) != len(values) + 1:
-        raise AssertionError("descriptor columns and values disagree (a lesioncurv bug)")
+    lesion = _Lesion(
+        fields=fields,
+        area=area,
+        r_eq=float(r_eq),
+        euler_characteristic=euler_characteristic,
+        slice_axis=slice_axis,
+    )
+    row: dict[str, float] = {}
+    for column, value in _walk(o, lesion):
+        assert value is not None  # the walk computes every value when given a lesion
+        row[column.name] = value
     return row

@@ -33,11 +33,13 @@ the undefined features are NaN and ``shape_n_undefined`` counts them.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from lesioncurv.descriptors.columns import Column
 from lesioncurv.errors import MeshError
 
 if TYPE_CHECKING:
@@ -56,50 +58,6 @@ __all__ = [
     "shape_features",
     "surface_shape_features",
 ]
-
-
-class ShapeFeature(NamedTuple):
-    """Name, unit and meaning of one shape column."""
-
-    name: str
-    unit: str
-    meaning: str
-
-
-#: Every shape column, in output order.
-SHAPE_FEATURES: tuple[ShapeFeature, ...] = (
-    ShapeFeature("mesh_volume", "mm³", "signed mesh volume V = Σ a·(b×c)/6 (IBSI: volume (mesh))"),
-    ShapeFeature(
-        "voxel_volume", "mm³", "voxel count × voxel volume (IBSI: volume (voxel counting))"
-    ),
-    ShapeFeature("voxel_count", "1", "number of voxels in the lesion"),
-    ShapeFeature("surface_area", "mm²", "mesh area A = Σ |ab×ac|/2 (IBSI: surface area (mesh))"),
-    ShapeFeature("surface_to_volume_ratio", "1/mm", "A/V"),
-    ShapeFeature("compactness_1", "1", "V/(π^½ A^{3/2})"),
-    ShapeFeature("compactness_2", "1", "36πV²/A³"),
-    ShapeFeature("spherical_disproportion", "1", "A/(36πV²)^{1/3}"),
-    ShapeFeature("sphericity", "1", "(36πV²)^{1/3}/A (1 for a sphere)"),
-    ShapeFeature("asphericity", "1", "(A³/(36πV²))^{1/3} − 1 (0 for a sphere)"),
-    ShapeFeature(
-        "maximum_3d_diameter", "mm", "largest distance between two mesh vertices (on the hull)"
-    ),
-    ShapeFeature("major_axis_length", "mm", "4·sqrt(λ_major) of the voxel-centre covariance"),
-    ShapeFeature("minor_axis_length", "mm", "4·sqrt(λ_minor) of the voxel-centre covariance"),
-    ShapeFeature("least_axis_length", "mm", "4·sqrt(λ_least) of the voxel-centre covariance"),
-    ShapeFeature("elongation", "1", "sqrt(λ_minor/λ_major)"),
-    ShapeFeature("flatness", "1", "sqrt(λ_least/λ_major)"),
-    ShapeFeature(
-        "volume_density_aabb", "1", "V / volume of the axis-aligned bounding box of the mesh"
-    ),
-    ShapeFeature("area_density_aabb", "1", "A / area of the axis-aligned bounding box of the mesh"),
-    ShapeFeature("volume_density_convex_hull", "1", "V / volume of the mesh's convex hull"),
-    ShapeFeature("area_density_convex_hull", "1", "A / area of the mesh's convex hull"),
-    ShapeFeature(
-        "euler_characteristic", "1", "χ = V − E + F of the mesh (2 per closed sphere-like shell)"
-    ),
-    ShapeFeature("r_eq", "mm", "radius of the sphere of the same volume, (3V/4π)^{1/3}"),
-    ShapeFeature("shape_n_undefined", "1", "number of NaN shape features in this row"),
-)
 
 
 def shape_feature_names(*, prefix: str = "") -> list[str]:
@@ -253,6 +211,137 @@ def _ratio(numerator: float, denominator: float) -> float:
     return numerator / denominator
 
 
+class _Measures(NamedTuple):
+    """The measures of one lesion that every shape feature is a formula of."""
+
+    volume: float  # signed mesh volume V
+    area: float  # mesh area A
+    voxel_count: int
+    voxel_volume: float
+    sphere_term: float  # (36πV²)^(1/3), the area of the sphere of volume V
+    lengths: np.ndarray  # major, minor, least axis length
+    eigenvalues: np.ndarray  # λ_major ≥ λ_minor ≥ λ_least
+    diameter: float
+    box_volume: float
+    box_area: float
+    hull_volume: float
+    hull_area: float
+    euler_characteristic: int
+
+    @property
+    def positive(self) -> bool:
+        """Whether V > 0 (the densities and r_eq need it)."""
+        return self.volume > 0.0
+
+
+#: Every shape feature but the NaN count: its column beside its formula, in output order.
+_FORMULAS: tuple[tuple[Column, Callable[[_Measures], float]], ...] = (
+    (
+        Column("mesh_volume", "mm³", "signed mesh volume V = Σ a·(b×c)/6 (IBSI: volume (mesh))"),
+        lambda m: m.volume,
+    ),
+    (
+        Column("voxel_volume", "mm³", "voxel count × voxel volume (IBSI: volume (voxel counting))"),
+        lambda m: float(m.voxel_count * m.voxel_volume),
+    ),
+    (
+        Column("voxel_count", "1", "number of voxels in the lesion"),
+        lambda m: float(m.voxel_count),
+    ),
+    (
+        Column("surface_area", "mm²", "mesh area A = Σ |ab×ac|/2 (IBSI: surface area (mesh))"),
+        lambda m: m.area,
+    ),
+    (
+        Column("surface_to_volume_ratio", "1/mm", "A/V"),
+        lambda m: _ratio(m.area, m.volume) if m.positive else np.nan,
+    ),
+    (
+        Column("compactness_1", "1", "V/(π^½ A^{3/2})"),
+        lambda m: _ratio(m.volume, float(np.sqrt(np.pi) * m.area**1.5)),
+    ),
+    (
+        Column("compactness_2", "1", "36πV²/A³"),
+        lambda m: _ratio(36.0 * np.pi * m.volume**2, m.area**3),
+    ),
+    (
+        Column("spherical_disproportion", "1", "A/(36πV²)^{1/3}"),
+        lambda m: _ratio(m.area, m.sphere_term),
+    ),
+    (
+        Column("sphericity", "1", "(36πV²)^{1/3}/A (1 for a sphere)"),
+        lambda m: _ratio(m.sphere_term, m.area),
+    ),
+    (
+        Column("asphericity", "1", "(A³/(36πV²))^{1/3} − 1 (0 for a sphere)"),
+        lambda m: _ratio(m.area, m.sphere_term) - 1.0,
+    ),
+    (
+        Column(
+            "maximum_3d_diameter", "mm", "largest distance between two mesh vertices (on the hull)"
+        ),
+        lambda m: m.diameter,
+    ),
+    (
+        Column("major_axis_length", "mm", "4·sqrt(λ_major) of the voxel-centre covariance"),
+        lambda m: float(m.lengths[0]),
+    ),
+    (
+        Column("minor_axis_length", "mm", "4·sqrt(λ_minor) of the voxel-centre covariance"),
+        lambda m: float(m.lengths[1]),
+    ),
+    (
+        Column("least_axis_length", "mm", "4·sqrt(λ_least) of the voxel-centre covariance"),
+        lambda m: float(m.lengths[2]),
+    ),
+    (
+        Column("elongation", "1", "sqrt(λ_minor/λ_major)"),
+        lambda m: float(np.sqrt(_ratio(float(m.eigenvalues[1]), float(m.eigenvalues[0])))),
+    ),
+    (
+        Column("flatness", "1", "sqrt(λ_least/λ_major)"),
+        lambda m: float(np.sqrt(_ratio(float(m.eigenvalues[2]), float(m.eigenvalues[0])))),
+    ),
+    (
+        Column(
+            "volume_density_aabb", "1", "V / volume of the axis-aligned bounding box of the mesh"
+        ),
+        lambda m: _ratio(m.volume, m.box_volume) if m.positive else np.nan,
+    ),
+    (
+        Column("area_density_aabb", "1", "A / area of the axis-aligned bounding box of the mesh"),
+        lambda m: _ratio(m.area, m.box_area),
+    ),
+    (
+        Column("volume_density_convex_hull", "1", "V / volume of the mesh's convex hull"),
+        lambda m: _ratio(m.volume, m.hull_volume) if m.positive else np.nan,
+    ),
+    (
+        Column("area_density_convex_hull", "1", "A / area of the mesh's convex hull"),
+        lambda m: _ratio(m.area, m.hull_area),
+    ),
+    (
+        Column(
+            "euler_characteristic",
+            "1",
+            "χ = V − E + F of the mesh (2 per closed sphere-like shell)",
+        ),
+        lambda m: float(m.euler_characteristic),
+    ),
+    (
+        Column("r_eq", "mm", "radius of the sphere of the same volume, (3V/4π)^{1/3}"),
+        lambda m: float((3.0 * m.volume / (4.0 * np.pi)) ** (1.0 / 3.0)) if m.positive else np.nan,
+    ),
+)
+_N_UNDEFINED = Column("shape_n_undefined", "1", "number of NaN shape features in this row")
+
+#: Every shape column, in output order.
+SHAPE_FEATURES: tuple[Column, ...] = (*(column for column, _ in _FORMULAS), _N_UNDEFINED)
+
+#: The record of a shape column (the same as every other column's).
+ShapeFeature = Column
+
+
 def shape_features(
     vertices: np.ndarray,
     faces: np.ndarray,
@@ -310,34 +399,24 @@ def shape_features(
             )
         else:
             box_volume = box_area = np.nan
-        positive = volume > 0.0
-        values: dict[str, float] = {
-            "mesh_volume": volume,
-            "voxel_volume": float(centres.shape[0] * float(voxel_volume)),
-            "voxel_count": float(centres.shape[0]),
-            "surface_area": area,
-            "surface_to_volume_ratio": _ratio(area, volume) if positive else np.nan,
-            "compactness_1": _ratio(volume, float(np.sqrt(np.pi) * area**1.5)),
-            "compactness_2": _ratio(36.0 * np.pi * volume**2, area**3),
-            "spherical_disproportion": _ratio(area, float(sphere_term)),
-            "sphericity": _ratio(float(sphere_term), area),
-            "asphericity": _ratio(area, float(sphere_term)) - 1.0,
-            "maximum_3d_diameter": _diameter_from(used, hull),
-            "major_axis_length": float(lengths[0]),
-            "minor_axis_length": float(lengths[1]),
-            "least_axis_length": float(lengths[2]),
-            "elongation": float(np.sqrt(_ratio(float(eigenvalues[1]), float(eigenvalues[0])))),
-            "flatness": float(np.sqrt(_ratio(float(eigenvalues[2]), float(eigenvalues[0])))),
-            "volume_density_aabb": _ratio(volume, box_volume) if positive else np.nan,
-            "area_density_aabb": _ratio(area, box_area),
-            "volume_density_convex_hull": _ratio(volume, hull_volume) if positive else np.nan,
-            "area_density_convex_hull": _ratio(area, hull_area),
-            "euler_characteristic": float(euler_characteristic(v, f)),
-            "r_eq": float((3.0 * volume / (4.0 * np.pi)) ** (1.0 / 3.0)) if positive else np.nan,
-        }
-    values["shape_n_undefined"] = float(sum(1 for x in values.values() if not np.isfinite(x)))
-    names = [feature.name for feature in SHAPE_FEATURES]
-    return {prefix + name: float(values[name]) for name in names}
+        measures = _Measures(
+            volume=volume,
+            area=area,
+            voxel_count=centres.shape[0],
+            voxel_volume=float(voxel_volume),
+            sphere_term=float(sphere_term),
+            lengths=lengths,
+            eigenvalues=eigenvalues,
+            diameter=_diameter_from(used, hull),
+            box_volume=box_volume,
+            box_area=box_area,
+            hull_volume=hull_volume,
+            hull_area=hull_area,
+            euler_characteristic=euler_characteristic(v, f),
+        )
+        row = {prefix + column.name: float(formula(measures)) for column, formula in _FORMULAS}
+    row[prefix + _N_UNDEFINED.name] = float(sum(1 for x in row.values() if not np.isfinite(x)))
+    return row
 
 
 def surface_shape_features(surface: Surface, *, prefix: str = "") -> dict[str, float]:
