@@ -2,7 +2,8 @@
 
 Data flow (each stage imports only earlier ones)::
 
-    read_mask -> surface_from_mask -> curvatures -> descriptors -> extract (rows)
+    read_mask -> surface_from_mask -> curvatures -> descriptors
+              -> describe_lesions (surfaces, fields and row per lesion) / extract (rows)
               -> batch / command line / report
 
 The public names below are imported on first use, so that ``import lesioncurv``
@@ -31,8 +32,9 @@ from lesioncurv.errors import (
 if TYPE_CHECKING:
     from lesioncurv.config import load_config
     from lesioncurv.curvature import curvatures, face_curvatures
+    from lesioncurv.lesions import LesionResult
     from lesioncurv.read import Mask, check_same_geometry, read_mask
-    from lesioncurv.rows import extract, row_columns
+    from lesioncurv.rows import describe_lesions, extract, row_columns
     from lesioncurv.surface import DEFAULT_SURFACE_MODE, SURFACE_MODES, Surface, surface_from_mask
 
 _LAZY_NAMES: dict[str, str] = {
@@ -42,6 +44,8 @@ _LAZY_NAMES: dict[str, str] = {
     "Mask": "lesioncurv.read",
     "check_same_geometry": "lesioncurv.read",
     "read_mask": "lesioncurv.read",
+    "LesionResult": "lesioncurv.lesions",
+    "describe_lesions": "lesioncurv.rows",
     "extract": "lesioncurv.rows",
     "row_columns": "lesioncurv.rows",
     "DEFAULT_SURFACE_MODE": "lesioncurv.surface",
@@ -55,6 +59,7 @@ __all__ = [
     "SURFACE_MODES",
     "ConfigError",
     "LabelError",
+    "LesionResult",
     "LesioncurvError",
     "Mask",
     "MaskDimensionError",
@@ -67,6 +72,7 @@ __all__ = [
     "__version__",
     "check_same_geometry",
     "curvatures",
+    "describe_lesions",
     "extract",
     "face_curvatures",
     "load_config",

@@ -1,14 +1,17 @@
 """Stage 5 — one flat row per lesion: identity, IBSI shape features, curvature descriptors.
 
-:func:`extract` is the whole pipeline for one mask (read → surface → curvature →
-descriptors); :func:`row_columns` is the fixed header the same configuration
-gives, so every row of a study has the same columns in the same order.
+:func:`describe_lesions` is the whole pipeline for one mask (read → surface →
+curvature → descriptors) and keeps, per lesion, the surfaces and curvature
+fields its row was computed from (:class:`~lesioncurv.lesions.LesionResult`);
+:func:`extract` is its rows. :func:`row_columns` is the fixed header the same
+configuration gives, so every row of a study has the same columns in the same
+order.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +19,6 @@ import numpy as np
 
 from lesioncurv._version import __version__
 from lesioncurv.config import load_config
-from lesioncurv.curvature import curvatures
 from lesioncurv.descriptors import (
     SHAPE_FEATURES,
     Column,
@@ -27,14 +29,25 @@ from lesioncurv.descriptors import (
     slice_axis_from_affine,
     surface_shape_features,
 )
+from lesioncurv.lesions import (
+    SHAPE_MODE,
+    LesionResult,
+    NamedSurface,
+    configured_curvatures,
+    configured_surfaces,
+    lesion_surfaces,
+)
 from lesioncurv.read import Mask, check_same_geometry, read_mask
-from lesioncurv.surface import Surface, surface_from_mask
+from lesioncurv.surface import Surface
 
 __all__ = [
     "IDENTITY_COLUMNS",
+    "SHAPE_MODE",
     "TIMING_COLUMNS",
+    "LesionResult",
     "configured_curvatures",
     "configured_surfaces",
+    "describe_lesions",
     "describe_row_columns",
     "extract",
     "row_columns",
@@ -69,7 +82,6 @@ _TIMING = (Column("elapsed_s", "s", "seconds spent on this lesion (differs betwe
 TIMING_COLUMNS: tuple[str, ...] = tuple(column.name for column in _TIMING)
 
 SHAPE_PREFIX = "shape_"
-SHAPE_MODE = "raw"  # IBSI's mesh recipe: marching cubes at 0.5 of the binary mask
 
 
 def _descriptor_options(config: Mapping[str, Any]) -> dict[str, Any]:
@@ -119,63 +131,11 @@ def row_columns(config: Mapping[str, Any] | str | Path | None = None) -> list[st
     return [column.name for column in describe_row_columns(config)]
 
 
-def _engine_methods(config: Mapping[str, Any]) -> list[str]:
-    wanted = set(config["methods"])
-    if wanted - {"triangular"}:
-        wanted.add("vertex")  # the reference mean methods pair their H with G_vertex
-    if config["directions"]:
-        wanted.add("direction")
-    return sorted(wanted)
-
-
-def _lesion_key(surface: Surface) -> tuple[int, int]:
-    return (surface.label, surface.component)
-
-
-def configured_surfaces(
-    mask: Mask,
-    labels: list[int] | None,
-    config: Mapping[str, Any],
-    mode: str,
-    options: Mapping[str, Any],
-) -> list[Surface]:
-    """Return the surfaces of ``labels`` (None: every label) with a configuration's components."""
-    found: list[Surface] = []
-    for label in labels if labels is not None else [None]:
-        found += surface_from_mask(
-            mask, label=label, components=config["components"], mode=mode, options=options
-        )
-    return found
-
-
-def configured_curvatures(
-    surface: Surface, config: Mapping[str, Any], *, methods: list[str] | None = None
-) -> dict[str, np.ndarray]:
-    """Return :func:`~lesioncurv.curvatures` of a surface with a configuration's options."""
-    return curvatures(
-        surface.vertices,
-        surface.faces,
-        normals=config["normals"],
-        weighting=config["weighting"],
-        normal_iterations=config["normal_iterations"],
-        methods=methods,
-    )
-
-
-def _lesion_row(
-    raw: Surface,
-    scales: list[tuple[str, Surface | None]],
-    config: Mapping[str, Any],
-    *,
-    case_id: str,
-    image: str,
-    started: float,
+def _identity_cells(
+    raw: Surface, config: Mapping[str, Any], *, case_id: str, image: str
 ) -> dict[str, Any]:
     spacing = raw.spacing
-    warnings: list[str] = []
-    if raw.touches_border:
-        warnings.append("lesion touches the image border (it may be truncated)")
-    row: dict[str, Any] = {
+    return {
         "case_id": case_id,
         "status": "ok",
         "error": "",
@@ -194,44 +154,132 @@ def _lesion_row(
         "touches_border": bool(raw.touches_border),
         "elapsed_s": 0.0,
     }
+
+
+def _surface_cells(
+    named: NamedSurface, options: Mapping[str, Any], *, r_eq: float, chi: int
+) -> tuple[dict[str, Any], str]:
+    """Return the columns of one named surface and a warning about them ("" if none)."""
+    name, surface = named.name, named.surface
+    if surface is None:
+        # The surface mode lost this lesion (e.g. smoothing erased a tiny
+        # one): its columns are NaN, and the row says why.
+        columns = _surface_columns(name, "") + describe_curvature_columns(
+            prefix=f"{name}_", **options
+        )
+        warning = f"{name}: the surface mode gave no surface for this lesion"
+        return {column.name: float("nan") for column in columns}, warning
+    cells: dict[str, Any] = {
+        f"{name}_n_faces": len(surface.faces),
+        f"{name}_mesh_volume": mesh_volume(surface.vertices, surface.faces),
+        f"{name}_surface_area": mesh_surface_area(surface.vertices, surface.faces),
+    }
+    descriptors = curvature_descriptors(
+        named.fields,
+        named.fields["vertex_area"],
+        r_eq=r_eq,
+        euler_characteristic=chi,
+        slice_axis=slice_axis_from_affine(surface.region_affine),
+        prefix=f"{name}_",
+        **options,
+    )
+    cells.update(descriptors)
+    nonfinite = sum(1 for value in descriptors.values() if not np.isfinite(value))
+    warning = (
+        f"{name}: {nonfinite} descriptors are NaN (see n_nonfinite columns)" if nonfinite else ""
+    )
+    return cells, warning
+
+
+def _lesion_row(
+    raw: Surface,
+    surfaces: tuple[NamedSurface, ...],
+    config: Mapping[str, Any],
+    *,
+    case_id: str,
+    image: str,
+    started: float,
+) -> dict[str, Any]:
+    row = _identity_cells(raw, config, case_id=case_id, image=image)
+    warnings: list[str] = []
+    if raw.touches_border:
+        warnings.append("lesion touches the image border (it may be truncated)")
     shape = surface_shape_features(raw, prefix=SHAPE_PREFIX)
     row.update(shape)
     r_eq = shape[f"{SHAPE_PREFIX}r_eq"]
     chi = int(shape[f"{SHAPE_PREFIX}euler_characteristic"])
     options = _descriptor_options(config)
-    engine_methods = _engine_methods(config)
-    for name, surface in scales:
-        if surface is None:
-            # The surface mode lost this lesion (e.g. smoothing erased a tiny
-            # one): its columns are NaN, and the row says why.
-            for column in _surface_columns(name, "") + describe_curvature_columns(
-                prefix=f"{name}_", **options
-            ):
-                row[column.name] = float("nan")
-            warnings.append(f"{name}: the surface mode gave no surface for this lesion")
-            continue
-        fields = configured_curvatures(surface, config, methods=engine_methods)
-        row[f"{name}_n_faces"] = len(surface.faces)
-        row[f"{name}_mesh_volume"] = mesh_volume(surface.vertices, surface.faces)
-        row[f"{name}_surface_area"] = mesh_surface_area(surface.vertices, surface.faces)
-        descriptors = curvature_descriptors(
-            fields,
-            fields["vertex_area"],
-            r_eq=r_eq,
-            euler_characteristic=chi,
-            slice_axis=slice_axis_from_affine(surface.region_affine),
-            prefix=f"{name}_",
-            **options,
-        )
-        row.update(descriptors)
-        nonfinite = [key for key, value in descriptors.items() if not np.isfinite(value)]
-        if nonfinite:
-            warnings.append(
-                f"{name}: {len(nonfinite)} descriptors are NaN (see n_nonfinite columns)"
-            )
+    for named in surfaces:
+        cells, warning = _surface_cells(named, options, r_eq=r_eq, chi=chi)
+        row.update(cells)
+        if warning:
+            warnings.append(warning)
     row["warnings"] = "; ".join(warnings)
     row["elapsed_s"] = round(time.perf_counter() - started, 6)
     return row
+
+
+def _image_name(image: Any, mask: Mask) -> str:
+    if image is None:
+        return ""
+    check_same_geometry(image, mask)
+    return str(image) if isinstance(image, str | Path) else f"<{type(image).__name__}>"
+
+
+def _lesion_results(
+    mask: Any,
+    *,
+    label: int | list[int] | None,
+    config: Mapping[str, Any] | str | Path | None,
+    image: Any,
+    case_id: str | None,
+) -> Iterator[LesionResult]:
+    """Yield :func:`describe_lesions` one lesion at a time (see there)."""
+    started = time.perf_counter()
+    config = load_config(config)
+    mask = mask if isinstance(mask, Mask) else read_mask(mask)
+    image_name = _image_name(image, mask)
+    if case_id is None:
+        case_id = Path(mask.source).name if mask.source and not mask.source.startswith("<") else ""
+    labels = [label] if isinstance(label, int) else label
+    if labels is None:
+        labels = config["labels"]
+    columns = row_columns(config)
+    for raw, surfaces in lesion_surfaces(mask, labels, config):
+        row = _lesion_row(raw, surfaces, config, case_id=case_id, image=image_name, started=started)
+        if set(row) != set(columns):  # a bug, never a user error: the header is the contract
+            raise RuntimeError(
+                f"row keys differ from row_columns: {sorted(set(row) ^ set(columns))}"
+            )
+        yield LesionResult(
+            label=raw.label,
+            component=raw.component,
+            raw=raw,
+            surfaces=surfaces,
+            row={column: row[column] for column in columns},
+        )
+        started = time.perf_counter()
+
+
+def describe_lesions(
+    mask: Any,
+    *,
+    label: int | list[int] | None = None,
+    config: Mapping[str, Any] | str | Path | None = None,
+    image: Any = None,
+    case_id: str | None = None,
+) -> list[LesionResult]:
+    """Return one :class:`~lesioncurv.lesions.LesionResult` per lesion of a mask.
+
+    Each holds the lesion's ``raw`` surface (the shape features' mesh), every
+    configured surface with its per-vertex curvatures (the configuration's
+    normals, weighting and methods) and the lesion's CSV row, exactly the row
+    :func:`extract` gives. Every mesh and every curvature field is computed
+    once. Parameters and errors are those of :func:`extract`, which needs
+    less memory when only the rows are wanted (it holds one lesion's fields
+    at a time, this function all of them).
+    """
+    return list(_lesion_results(mask, label=label, config=config, image=image, case_id=case_id))
 
 
 def extract(
@@ -243,6 +291,8 @@ def extract(
     case_id: str | None = None,
 ) -> list[dict[str, Any]]:
     """Return one flat dict per lesion of a mask: the CSV rows of :func:`row_columns`.
+
+    These are the rows of :func:`describe_lesions`, made one lesion at a time.
 
     Parameters
     ----------
@@ -264,38 +314,5 @@ def extract(
     LesioncurvError
         Unreadable or invalid mask, image/mask mismatch, absent or empty label.
     """
-    started = time.perf_counter()
-    config = load_config(config)
-    mask = mask if isinstance(mask, Mask) else read_mask(mask)
-    image_name = ""
-    if image is not None:
-        check_same_geometry(image, mask)
-        image_name = str(image) if isinstance(image, str | Path) else f"<{type(image).__name__}>"
-    if case_id is None:
-        case_id = Path(mask.source).name if mask.source and not mask.source.startswith("<") else ""
-    labels = [label] if isinstance(label, int) else label
-    if labels is None:
-        labels = config["labels"]
-
-    raw_surfaces = configured_surfaces(mask, labels, config, SHAPE_MODE, {})
-    scale_surfaces: list[tuple[str, dict[tuple[int, int], Surface]]] = []
-    for scale in config["surfaces"]:
-        if scale["mode"] == SHAPE_MODE and not scale["options"]:
-            found = raw_surfaces
-        else:
-            found = configured_surfaces(mask, labels, config, scale["mode"], scale["options"])
-        scale_surfaces.append((scale["name"], {_lesion_key(s): s for s in found}))
-
-    columns = row_columns(config)
-    rows = []
-    for raw in raw_surfaces:
-        key = _lesion_key(raw)
-        scales = [(name, by_key.get(key)) for name, by_key in scale_surfaces]
-        row = _lesion_row(raw, scales, config, case_id=case_id, image=image_name, started=started)
-        if set(row) != set(columns):  # a bug, never a user error: the header is the contract
-            raise RuntimeError(
-                f"row keys differ from row_columns: {sorted(set(row) ^ set(columns))}"
-            )
-        rows.append({column: row[column] for column in columns})
-        started = time.perf_counter()
-    return rows
+    results = _lesion_results(mask, label=label, config=config, image=image, case_id=case_id)
+    return [result.row for result in results]

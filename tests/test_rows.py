@@ -1,17 +1,23 @@
-"""extract(): rows per lesion, stable columns, IBSI and PyRadiomics agreement, bad input."""
+"""extract(): rows per lesion, stable columns, IBSI and PyRadiomics agreement, bad input.
+
+describe_lesions(): the surfaces and fields behind each row, each computed once.
+"""
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from lesioncurv.curvature import curvatures
 from lesioncurv.errors import LabelError, MaskFileError, MaskGeometryError
 from lesioncurv.read import Mask, read_mask
-from lesioncurv.rows import IDENTITY_COLUMNS, extract, row_columns
+from lesioncurv.rows import IDENTITY_COLUMNS, describe_lesions, extract, row_columns
 
 DATA = Path(__file__).parent / "data"
 IBSI_MASK = DATA / "ibsi" / "mask.nii.gz"
@@ -136,11 +142,15 @@ def test_label_selection_and_absent_label():
         extract(path, label=3, config=FAST)
 
 
-def test_split_components_give_one_row_each():
+def _two_blobs() -> Mask:
     labels = np.zeros((12, 12, 12), dtype=np.int16)
     labels[1:4, 1:4, 1:4] = 1
     labels[6:11, 6:11, 6:11] = 1
-    mask = Mask(labels, np.diag([1.0, 1.0, 2.0, 1.0]), source="two-blobs")
+    return Mask(labels, np.diag([1.0, 1.0, 2.0, 1.0]), source="two-blobs")
+
+
+def test_split_components_give_one_row_each():
+    mask = _two_blobs()
     rows = extract(mask, config={**FAST, "components": "split"})
     assert [r["component"] for r in rows] == [1, 2]
     assert rows[0]["shape_voxel_count"] == 125 and rows[1]["shape_voxel_count"] == 27
@@ -161,7 +171,7 @@ def test_missing_file_names_the_file(tmp_path):
         extract(tmp_path / "nothing.nii.gz")
 
 
-def test_multi_scale_rows_carry_each_surface(tmp_path):
+def test_multi_surface_rows_carry_each_surface(tmp_path):
     from lesioncurv.surface import SURFACE_MODES
 
     other = next((mode for mode in SURFACE_MODES if mode != "raw"), "raw")
@@ -175,3 +185,92 @@ def test_multi_scale_rows_carry_each_surface(tmp_path):
     assert list(row) == columns
     assert row["surfaces"] == f"fine:raw+smooth:{other}"
     assert row["fine_n_faces"] > 0 and row["smooth_n_faces"] > 0
+
+
+def count_pipeline_calls(monkeypatch: pytest.MonkeyPatch) -> Counter[str]:
+    """Return a counter of the meshes made and curvature fields computed from now on."""
+    import lesioncurv.lesions as lesions
+
+    calls: Counter[str] = Counter()
+
+    def counted(name):
+        original = getattr(lesions, name)
+
+        def wrapper(*args, **kwargs):
+            calls[name] += 1
+            return original(*args, **kwargs)
+
+        monkeypatch.setattr(lesions, name, wrapper)
+
+    counted("surface_from_mask")
+    counted("curvatures")
+    return calls
+
+
+TWO_SURFACES = {
+    **FAST,
+    "components": "split",
+    "normals": "angle",
+    "weighting": "paper",
+    "surfaces": [{"name": "fine", "mode": "raw"}, {"name": "smooth", "mode": "taubin"}],
+}
+
+
+def _without_timing(row):
+    return {column: value for column, value in row.items() if column != "elapsed_s"}
+
+
+def test_describe_lesions_holds_the_surfaces_and_fields_of_extracts_rows():
+    mask = _two_blobs()
+    lesions = describe_lesions(mask, config=TWO_SURFACES)
+    rows = extract(mask, config=TWO_SURFACES)
+    assert [_without_timing(lesion.row) for lesion in lesions] == list(map(_without_timing, rows))
+    assert [(lesion.label, lesion.component) for lesion in lesions] == [(1, 1), (1, 2)]
+    for lesion in lesions:
+        assert list(lesion.row) == row_columns(TWO_SURFACES)
+        assert lesion.surface("fine").surface is lesion.raw  # raw without options: one mesh
+        smooth = lesion.surface("smooth")
+        assert smooth is lesion.surfaces[1] and smooth.surface.mode == "taubin"
+        assert lesion.row["smooth_n_faces"] == len(smooth.surface.faces)
+        expected = curvatures(
+            smooth.surface.vertices,
+            smooth.surface.faces,
+            normals="angle",
+            weighting="paper",
+            normal_iterations=1,
+            methods=["triangular", "vertex", "direction"],  # FAST, and directions: true
+        )
+        assert smooth.fields.keys() == expected.keys()
+        for key, values in expected.items():
+            assert np.array_equal(smooth.fields[key], values, equal_nan=True), key
+    with pytest.raises(KeyError, match="coarse"):
+        lesions[0].surface("coarse")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        lesions[0].row = {}
+
+
+def test_each_mesh_and_field_is_computed_once(monkeypatch):
+    calls = count_pipeline_calls(monkeypatch)
+    lesions = describe_lesions(_two_blobs(), config=TWO_SURFACES)
+    # one mask-wide meshing per mode (fine reuses raw), one field set per lesion and surface
+    assert calls == {"surface_from_mask": 2, "curvatures": 2 * 2}
+    assert len(lesions) == 2
+    extract(_two_blobs(), config=TWO_SURFACES)
+    assert calls == {"surface_from_mask": 4, "curvatures": 8}
+
+
+def test_a_surface_mode_that_loses_a_lesion_gives_none_and_nan_columns(monkeypatch):
+    import lesioncurv.lesions as lesions_module
+
+    original = lesions_module.surface_from_mask
+
+    def loses_the_small_blob(mask, **options):
+        found = original(mask, **options)
+        return found if options["mode"] == "raw" else [s for s in found if s.component == 1]
+
+    monkeypatch.setattr(lesions_module, "surface_from_mask", loses_the_small_blob)
+    small = describe_lesions(_two_blobs(), config=TWO_SURFACES)[1]
+    lost = small.surface("smooth")
+    assert lost.surface is None and lost.fields == {}
+    assert math.isnan(small.row["smooth_n_faces"]) and small.row["fine_n_faces"] > 0
+    assert "smooth: the surface mode gave no surface" in small.row["warnings"]

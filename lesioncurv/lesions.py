@@ -1,0 +1,172 @@
+"""Stage 5 — the surfaces of every lesion of a mask, each with its curvatures, made once.
+
+:func:`lesion_surfaces` meshes a mask once per configured surface and pairs the
+meshes lesion by lesion with the ``raw`` surface (IBSI's mesh, the source of the
+shape features), computing each named surface's per-vertex curvatures as the
+lesion comes up. :class:`LesionResult` is one lesion of
+:func:`lesioncurv.rows.describe_lesions`: those surfaces, their fields and the
+lesion's CSV row, so that the row, the report and the ``mesh`` command all show
+the same computation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from lesioncurv.curvature import curvatures
+from lesioncurv.read import Mask
+from lesioncurv.surface import Surface, surface_from_mask
+
+__all__ = [
+    "SHAPE_MODE",
+    "LesionResult",
+    "NamedSurface",
+    "configured_curvatures",
+    "configured_surfaces",
+    "curvature_methods",
+    "lesion_surfaces",
+]
+
+SHAPE_MODE = "raw"  # IBSI's mesh recipe: marching cubes at 0.5 of the binary mask
+
+
+@dataclass(frozen=True, eq=False)
+class NamedSurface:
+    """One configured surface of a lesion and its per-vertex curvatures.
+
+    Attributes
+    ----------
+    name : str
+        The surface's name in the configuration (its columns' prefix).
+    mode : str
+        The surface mode that made it.
+    surface : Surface or None
+        The mesh; None when the mode lost this lesion (e.g. smoothing erased
+        a tiny one), and then the row's columns of this surface are NaN.
+    fields : dict of str to ndarray
+        :func:`configured_curvatures` of ``surface`` (empty when it is None).
+    """
+
+    name: str
+    mode: str
+    surface: Surface | None
+    fields: dict[str, np.ndarray]
+
+
+@dataclass(frozen=True, eq=False)
+class LesionResult:
+    """Everything computed for one lesion: its surfaces, their curvatures and its CSV row.
+
+    Attributes
+    ----------
+    label, component : int
+        Which lesion (as in :class:`~lesioncurv.surface.Surface`).
+    raw : Surface
+        The ``raw`` surface (IBSI's recipe) the ``shape_*`` features come from.
+    surfaces : tuple of NamedSurface
+        The configured surfaces, in the configuration's order. A surface whose
+        mode is ``raw`` without options is ``raw`` itself, not a second mesh.
+    row : dict
+        The lesion's row, columns in the order of :func:`lesioncurv.rows.row_columns`.
+    """
+
+    label: int
+    component: int
+    raw: Surface
+    surfaces: tuple[NamedSurface, ...]
+    row: dict[str, Any]
+
+    def surface(self, name: str) -> NamedSurface:
+        """Return the configured surface called ``name``.
+
+        Raises
+        ------
+        KeyError
+            No configured surface has that name.
+        """
+        for named in self.surfaces:
+            if named.name == name:
+                return named
+        raise KeyError(f"no surface named {name!r}; have {[s.name for s in self.surfaces]}")
+
+
+def curvature_methods(config: Mapping[str, Any]) -> list[str]:
+    """Return the :func:`~lesioncurv.curvatures` methods a configuration's descriptors need."""
+    wanted = set(config["methods"])
+    if wanted - {"triangular"}:
+        wanted.add("vertex")  # the reference mean methods pair their H with G_vertex
+    if config["directions"]:
+        wanted.add("direction")
+    return sorted(wanted)
+
+
+def configured_surfaces(
+    mask: Mask,
+    labels: list[int] | None,
+    config: Mapping[str, Any],
+    mode: str,
+    options: Mapping[str, Any],
+) -> list[Surface]:
+    """Return the surfaces of ``labels`` (None: every label) with a configuration's components."""
+    found: list[Surface] = []
+    for label in labels if labels is not None else [None]:
+        found += surface_from_mask(
+            mask, label=label, components=config["components"], mode=mode, options=options
+        )
+    return found
+
+
+def configured_curvatures(
+    surface: Surface, config: Mapping[str, Any], *, methods: list[str] | None = None
+) -> dict[str, np.ndarray]:
+    """Return :func:`~lesioncurv.curvatures` of a surface with a configuration's options.
+
+    ``methods`` None computes every method; :func:`lesion_surfaces` passes
+    :func:`curvature_methods` of the configuration.
+    """
+    return curvatures(
+        surface.vertices,
+        surface.faces,
+        normals=config["normals"],
+        weighting=config["weighting"],
+        normal_iterations=config["normal_iterations"],
+        methods=methods,
+    )
+
+
+def _lesion_key(surface: Surface) -> tuple[int, int]:
+    return (surface.label, surface.component)
+
+
+def lesion_surfaces(
+    mask: Mask, labels: list[int] | None, config: Mapping[str, Any]
+) -> Iterator[tuple[Surface, tuple[NamedSurface, ...]]]:
+    """Yield ``(raw surface, named surfaces)`` of each lesion of ``labels`` (None: every label).
+
+    The mask is meshed once per configured surface up front (a configured
+    ``raw`` surface without options reuses the raw meshes); each lesion's
+    curvatures are computed when it is yielded, so a caller that keeps only
+    rows holds one lesion's fields at a time.
+    """
+    raw_surfaces = configured_surfaces(mask, labels, config, SHAPE_MODE, {})
+    meshed: list[tuple[Mapping[str, Any], dict[tuple[int, int], Surface]]] = []
+    for entry in config["surfaces"]:
+        if entry["mode"] == SHAPE_MODE and not entry["options"]:
+            found = raw_surfaces
+        else:
+            found = configured_surfaces(mask, labels, config, entry["mode"], entry["options"])
+        meshed.append((entry, {_lesion_key(surface): surface for surface in found}))
+    methods = curvature_methods(config)
+    for raw in raw_surfaces:
+        named = []
+        for entry, by_key in meshed:
+            surface = by_key.get(_lesion_key(raw))
+            fields = (
+                {} if surface is None else configured_curvatures(surface, config, methods=methods)
+            )
+            named.append(NamedSurface(entry["name"], entry["mode"], surface, fields))
+        yield raw, tuple(named)
