@@ -10,12 +10,15 @@ from pathlib import Path
 import matplotlib.image
 import numpy as np
 import pytest
+from test_rows import count_pipeline_calls
 
 from lesioncurv.cli import main
 from lesioncurv.config import load_config
 from lesioncurv.errors import ConfigError
 from lesioncurv.report import write_report
+from lesioncurv.report.lesion import lesion_figure, lesion_report_data
 from lesioncurv.report.render import cluster_decimate
+from lesioncurv.rows import extract
 from phantoms import meshes
 
 DATA = Path(__file__).parent / "data"
@@ -83,6 +86,27 @@ def test_several_lesions_draw_the_largest_and_list_all(tmp_path: Path) -> None:
     largest = max(volumes, key=volumes.__getitem__)
     assert re.search(rf"<tr><td>{largest}</td>.*?<td>drawn</td></tr>", listing)
     assert f"label {largest}" in page
+
+
+def test_lesion_report_shows_the_rows_own_surface_and_fields(monkeypatch) -> None:
+    calls = count_pipeline_calls(monkeypatch)
+    data = lesion_report_data(PHANTOM.parent / "two_lesions.nii.gz")
+    # raw and the default mode meshed once each; one field set per lesion: nothing redone
+    assert calls == {"surface_from_mask": 2, "curvatures": 2}
+    rows = extract(PHANTOM.parent / "two_lesions.nii.gz")
+    drop = {"elapsed_s"}
+    assert [{k: v for k, v in r.items() if k not in drop} for r in data.rows] == [
+        {k: v for k, v in r.items() if k not in drop} for r in rows
+    ]
+    assert data.row["label"] in (1, 2) and data.row[f"{SURFACE}_n_faces"] == len(data.surface.faces)
+    assert len(data.fields["H_triangular"]) == len(data.surface.vertices)
+
+
+def test_lesion_figure_of_a_config_without_laplace_beltrami() -> None:
+    config = {"methods": ["triangular", "vertex"], "directions": False}
+    figure = lesion_figure(lesion_report_data(IBSI_MASK, config=config), config=config)
+    titles = [ax.get_title() for ax in figure.axes]
+    assert any("Laplace-Beltrami" in t and "not in the configured methods" in t for t in titles)
 
 
 def test_cli_report_mask_exit_zero(tmp_path: Path) -> None:

@@ -1,9 +1,10 @@
 """The one-lesion report: surface coloured by curvature, spectra of every method, key values.
 
-:func:`lesion_report_data` runs the pipeline once (the same numbers the CSV
-row holds, via :func:`lesioncurv.rows.extract`, plus the per-vertex fields of
-the configured surface); :func:`lesion_figure` draws them; :func:`key_values`
-is the short list of descriptors shown on the figure and in the HTML table.
+:func:`lesion_report_data` runs the pipeline once
+(:func:`lesioncurv.rows.describe_lesions`: the CSV rows and the surfaces and
+per-vertex fields they were computed from); :func:`lesion_figure` draws them;
+:func:`key_values` is the short list of descriptors shown on the figure and in
+the HTML table.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from lesioncurv.curvature import kappa_gaussian, shape_index
 from lesioncurv.errors import LabelError
 from lesioncurv.read import Mask, read_mask
 from lesioncurv.report.render import VIEWS, draw_mesh
-from lesioncurv.rows import configured_curvatures, configured_surfaces, extract
+from lesioncurv.rows import describe_lesions
 from lesioncurv.surface import Surface
 
 __all__ = [
@@ -53,7 +54,8 @@ class LesionReportData:
     ``row`` is the lesion's CSV row (:func:`lesioncurv.rows.extract`),
     ``rows`` every lesion's row of the mask, ``surface`` the mesh of the
     first configured surface (named ``surface_name``) and ``fields`` its
-    per-vertex curvatures (:func:`lesioncurv.curvature.curvatures`).
+    per-vertex curvatures, the ones the row's descriptors were computed from
+    (:attr:`lesioncurv.lesions.NamedSurface.fields`).
     """
 
     row: dict[str, Any]
@@ -92,25 +94,21 @@ def lesion_report_data(
     LesioncurvError
         Unreadable mask, absent label, or no surface for any lesion.
     """
-    config = load_config(config)
     mask = mask if isinstance(mask, Mask) else read_mask(mask)
-    rows = extract(mask, label=label, config=config)
-    scale = config["surfaces"][0]
-    labels = [label] if label is not None else config["labels"]
-    surfaces: dict[tuple[int, int], Surface] = {
-        (surface.label, surface.component): surface
-        for surface in configured_surfaces(mask, labels, config, scale["mode"], scale["options"])
-    }
-    drawable = [row for row in rows if (row["label"], row["component"]) in surfaces]
+    lesions = describe_lesions(mask, label=label, config=config)
+    drawable = [lesion for lesion in lesions if lesion.surfaces[0].surface is not None]
     if not drawable:
-        raise LabelError(
-            f"{mask.source}: surface mode {scale['mode']!r} gave no surface for any lesion"
-        )
-    row = max(drawable, key=lambda r: float(r["shape_mesh_volume"]))
-    surface = surfaces[(row["label"], row["component"])]
-    fields = configured_curvatures(surface, config)
+        mode = load_config(config)["surfaces"][0]["mode"]
+        raise LabelError(f"{mask.source}: surface mode {mode!r} gave no surface for any lesion")
+    lesion = max(drawable, key=lambda drawn: float(drawn.row["shape_mesh_volume"]))
+    drawn = lesion.surfaces[0]
+    assert drawn.surface is not None  # drawable
     return LesionReportData(
-        row=row, rows=rows, surface=surface, surface_name=scale["name"], fields=fields
+        row=lesion.row,
+        rows=[other.row for other in lesions],
+        surface=drawn.surface,
+        surface_name=drawn.name,
+        fields=drawn.fields,
     )
 
 
@@ -246,39 +244,35 @@ def _colour_limit(values: np.ndarray, area: np.ndarray) -> float:
     return float(max(2.0, np.ceil(p95)))
 
 
-def lesion_figure(
-    data: LesionReportData, *, config: Mapping[str, Any] | str | Path | None = None
-) -> Any:
-    """Return a matplotlib ``Figure`` of one lesion report (not attached to pyplot).
+def _vertex_field(fields: Mapping[str, np.ndarray], key: str) -> tuple[np.ndarray, str]:
+    """Return a per-vertex field and a title note; NaN (drawn grey) when not computed."""
+    if key in fields:
+        return fields[key], ""
+    # The configuration's methods leave this field out: draw the surface grey, say so.
+    return np.full(len(fields["vertex_area"]), np.nan), " — not in the configured methods"
 
-    Top row: triangular H·R_eq on the surface from three viewpoints. Middle:
-    Laplace-Beltrami H·R_eq (same colour scale) and the triangular shape
-    index. Bottom: area-weighted spectra of H·R_eq for the four mean methods
-    and of κ_G·R_eq for the two Gaussian methods. Right: key descriptors.
-    """
+
+def _surface_panels(fig: Any, grid: Any, data: LesionReportData) -> None:
     from matplotlib import colormaps
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Normalize
-    from matplotlib.figure import Figure
 
-    config = load_config(config)
-    surface, fields, r_eq = data.surface, data.fields, data.r_eq
-    v, f = surface.vertices, surface.faces
-    area = fields["vertex_area"]
-    h_tri = fields["H_triangular"] * r_eq
-    h_lb = fields["H_laplace_beltrami"] * r_eq
-    shape = shape_index(fields["k1_triangular"], fields["k2_triangular"])
-    limit = _colour_limit(h_tri, area)
+    fields, r_eq = data.fields, data.r_eq
+    v, f = data.surface.vertices, data.surface.faces
+    h_tri, tri_note = _vertex_field(fields, "H_triangular")
+    h_lb, lb_note = _vertex_field(fields, "H_laplace_beltrami")
+    k1, _ = _vertex_field(fields, "k1_triangular")
+    k2, _ = _vertex_field(fields, "k2_triangular")
+    h_tri, h_lb = h_tri * r_eq, h_lb * r_eq
+    limit = _colour_limit(h_tri, fields["vertex_area"])
     h_norm, h_cmap = Normalize(-limit, limit), colormaps["RdBu_r"]
     s_norm, s_cmap = Normalize(-1.0, 1.0), colormaps["Spectral_r"]
 
-    fig = Figure(figsize=(14.0, 12.5), dpi=100, layout="constrained")
-    grid = fig.add_gridspec(3, 3, height_ratios=(1.0, 1.0, 0.85))
     top = []
     for column, (title, elevation, azimuth) in enumerate(VIEWS):
         ax = fig.add_subplot(grid[0, column], projection="3d")
         draw_mesh(ax, v, f, h_tri, cmap=h_cmap, norm=h_norm, elevation=elevation, azimuth=azimuth)
-        ax.set_title(f"triangular H·R_eq — {title} view", fontsize=10)
+        ax.set_title(f"triangular H·R_eq — {title} view{tri_note}", fontsize=10)
         if abs(elevation) > 80:  # looking down the z axis: its ticks would pile up
             ax.set_zticks([])
             ax.set_zlabel("")
@@ -287,10 +281,11 @@ def lesion_figure(
     title, elevation, azimuth = VIEWS[0]
     ax_lb = fig.add_subplot(grid[1, 0], projection="3d")
     draw_mesh(ax_lb, v, f, h_lb, cmap=h_cmap, norm=h_norm, elevation=elevation, azimuth=azimuth)
-    ax_lb.set_title("Laplace-Beltrami H·R_eq (same scale)", fontsize=10)
+    ax_lb.set_title(f"Laplace-Beltrami H·R_eq (same scale){lb_note}", fontsize=10)
     ax_si = fig.add_subplot(grid[1, 1], projection="3d")
+    shape = shape_index(k1, k2)
     draw_mesh(ax_si, v, f, shape, cmap=s_cmap, norm=s_norm, elevation=elevation, azimuth=azimuth)
-    ax_si.set_title("triangular shape index", fontsize=10)
+    ax_si.set_title(f"triangular shape index{tri_note}", fontsize=10)
     fig.colorbar(
         ScalarMappable(s_norm, s_cmap),
         ax=[ax_si],
@@ -298,28 +293,27 @@ def lesion_figure(
         label="shape index (−1 cup, 0 saddle, +1 cap)",
     )
 
-    spectrum = config["spectrum"]
-    h_edges = _spectrum_axis(spectrum.get("H", {}).get("normalised"))
-    g_edges = _spectrum_axis(spectrum.get("kappa_G", {}).get("normalised"))
-    _plot_spectra(
-        fig.add_subplot(grid[2, 0]),
-        fields,
-        MEAN_FIELDS,
-        r_eq=r_eq,
-        edges=h_edges,
-        gaussian=False,
-        title="mean-curvature spectra (area-weighted)",
-    )
-    _plot_spectra(
-        fig.add_subplot(grid[2, 1]),
-        fields,
-        GAUSSIAN_FIELDS,
-        r_eq=r_eq,
-        edges=g_edges,
-        gaussian=True,
-        title="Gaussian-curvature spectra, κ_G = sign(G)·√|G|",
-    )
 
+def _spectra_panels(
+    fig: Any, grid: Any, data: LesionReportData, spectrum: Mapping[str, Any]
+) -> None:
+    panels = (
+        (MEAN_FIELDS, "H", False, "mean-curvature spectra (area-weighted)"),
+        (GAUSSIAN_FIELDS, "kappa_G", True, "Gaussian-curvature spectra, κ_G = sign(G)·√|G|"),
+    )
+    for column, (names, quantity, gaussian, title) in enumerate(panels):
+        _plot_spectra(
+            fig.add_subplot(grid[2, column]),
+            data.fields,
+            names,
+            r_eq=data.r_eq,
+            edges=_spectrum_axis(spectrum.get(quantity, {}).get("normalised")),
+            gaussian=gaussian,
+            title=title,
+        )
+
+
+def _key_panel(fig: Any, grid: Any, data: LesionReportData) -> None:
     panel = fig.add_subplot(grid[1:, 2])
     panel.axis("off")
     row = data.row
@@ -327,7 +321,7 @@ def lesion_figure(
         f"source: {Path(str(row['source'])).name}",
         f"label {row['label']}, component {row['component']}"
         + (f"  (largest of {len(data.rows)} lesions)" if len(data.rows) > 1 else ""),
-        f"surface '{data.surface_name}': mode {surface.mode}",
+        f"surface '{data.surface_name}': mode {data.surface.mode}",
         f"voxel spacing (mm): {row['spacing_i']:.3g} × {row['spacing_j']:.3g} × "
         f"{row['spacing_k']:.3g}",
         f"normals {row['normals']}, weighting {row['weighting']}",
@@ -341,6 +335,29 @@ def lesion_figure(
         lines += ["", f"warnings: {row['warnings']}"]
     panel.text(0.0, 1.0, "\n".join(lines), va="top", ha="left", family="monospace", fontsize=8.5)
     panel.set_title("key descriptors (the CSV row's values)", fontsize=10, loc="left")
+
+
+def lesion_figure(
+    data: LesionReportData, *, config: Mapping[str, Any] | str | Path | None = None
+) -> Any:
+    """Return a matplotlib ``Figure`` of one lesion report (not attached to pyplot).
+
+    Top row: triangular H·R_eq on the surface from three viewpoints. Middle:
+    Laplace-Beltrami H·R_eq (same colour scale) and the triangular shape
+    index. Bottom: area-weighted spectra of H·R_eq for the four mean methods
+    and of κ_G·R_eq for the two Gaussian methods. Right: key descriptors.
+    Methods the configuration leaves out are drawn grey (surfaces) or left
+    out (spectra): the figure shows the fields the row was computed from.
+    """
+    from matplotlib.figure import Figure
+
+    config = load_config(config)
+    fig = Figure(figsize=(14.0, 12.5), dpi=100, layout="constrained")
+    grid = fig.add_gridspec(3, 3, height_ratios=(1.0, 1.0, 0.85))
+    _surface_panels(fig, grid, data)
+    _spectra_panels(fig, grid, data, config["spectrum"])
+    _key_panel(fig, grid, data)
+    row = data.row
     fig.suptitle(
         f"lesioncurv lesion report — {Path(str(row['source'])).name}, label {row['label']}",
         fontsize=13,
