@@ -264,30 +264,31 @@ def _batch(args: argparse.Namespace) -> int:
 def _mesh(args: argparse.Namespace) -> int:
     from lesioncurv.config import load_config
     from lesioncurv.export import write_mesh
-    from lesioncurv.read import read_mask
-    from lesioncurv.rows import configured_curvatures
-    from lesioncurv.surface import surface_from_mask
+    from lesioncurv.rows import describe_lesions
 
     config = load_config(args.config)
-    scale = config["surfaces"][0]
-    mode, options = (args.mode, {}) if args.mode else (scale["mode"], scale["options"])
-    mask = read_mask(args.mask)
-    surfaces = surface_from_mask(
-        mask,
-        label=args.label,
-        components="split" if args.component else "merge",
-        mode=mode,
-        options=options,
+    # Only the surface written is meshed: --mode, else the configuration's first.
+    config = load_config(
+        {
+            **config,
+            "surfaces": [args.mode or config["surfaces"][0]],
+            "components": "split" if args.component else "merge",
+        }
     )
+    lesions = describe_lesions(args.mask, label=args.label, config=config)
     if args.component:
-        surfaces = [s for s in surfaces if s.component == args.component]
-    if len(surfaces) != 1:
-        found = ", ".join(f"label {s.label}" for s in surfaces) or "none"
+        lesions = [lesion for lesion in lesions if lesion.component == args.component]
+    if len(lesions) != 1:
+        found = ", ".join(f"label {lesion.label}" for lesion in lesions) or "none"
         raise LesioncurvError(
             f"{args.mask}: choose one lesion with --label/--component (found {found})"
         )
-    surface = surfaces[0]
-    fields = configured_curvatures(surface, config)
+    written = lesions[0].surfaces[0]
+    surface, fields = written.surface, written.fields
+    if surface is None:
+        raise LesioncurvError(
+            f"{args.mask}: surface mode {written.mode!r} gave no surface for this lesion"
+        )
     write_mesh(args.output, surface.vertices, surface.faces, point_data=fields)
     print(
         f"lesioncurv: label {surface.label}: {len(surface.vertices)} vertices, "

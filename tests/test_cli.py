@@ -117,6 +117,17 @@ def test_mesh_ply_and_vtp(tmp_path):
     assert reader.GetOutput().GetPointData().GetArray("G_triangular") is not None
 
 
+def test_mesh_meshes_and_computes_once(tmp_path, monkeypatch):
+    from test_rows import count_pipeline_calls
+
+    calls = count_pipeline_calls(monkeypatch)
+    assert main(["mesh", str(IBSI_MASK), "-o", str(tmp_path / "default.vtk")]) == 0
+    # raw (for the row's shape features) and the configured mode; one field set
+    assert calls == {"surface_from_mask": 2, "curvatures": 1}
+    assert main(["mesh", str(IBSI_MASK), "--mode", "raw", "-o", str(tmp_path / "raw.vtk")]) == 0
+    assert calls == {"surface_from_mask": 3, "curvatures": 2}
+
+
 def test_mesh_with_several_labels_asks_for_one(tmp_path, capsys):
     prostate = DATA / "pyradiomics" / "prostate_phantom_subvolume-label.nrrd"
     assert main(["mesh", str(prostate), "-o", str(tmp_path / "m.vtk")]) == 1
