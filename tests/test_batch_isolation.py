@@ -17,7 +17,9 @@ from lesioncurv.batch import (
     read_cases_csv,
     run_batch,
 )
-from lesioncurv.batch import worker as worker_module
+from lesioncurv.batch import parent as parent_module
+from lesioncurv.batch.errors import CaseRaised
+from lesioncurv.batch.protocol import CaseDone, CaseFailed
 
 
 def children_of_this_process() -> set[int]:
@@ -80,7 +82,7 @@ def test_each_failure_becomes_an_error_row_and_the_rest_finish(tmp_path):
 
 
 def test_memory_limit_without_proc_uses_rlimit(tmp_path, monkeypatch):
-    monkeypatch.setattr(worker_module, "_can_watch_memory", lambda: False)
+    monkeypatch.setattr(parent_module, "_can_watch_memory", lambda: False)
     cases = read_cases_csv(make_cases(tmp_path, ["a_hog.nii", "b.nii"]))
     summary = batch(cases, tmp_path / "out.csv", jobs=1, memory_limit=2 * 2**30)
     rows = read_rows(tmp_path / "out.csv")
@@ -158,6 +160,14 @@ def test_worker_that_dies_while_starting_is_started_again(tmp_path, monkeypatch)
         batch(cases, tmp_path / "o2.csv", jobs=1)
 
 
-def test_case_result_pickles():
-    result = worker_module.CaseResult("a", [{"x": 1.5}], None, 0.1)
-    assert pickle.loads(pickle.dumps(result)) == result and result.ok
+def test_case_outcomes_pickle():
+    done = CaseDone("a", [{"x": 1.5}], 0.1)
+    assert pickle.loads(pickle.dumps(done)) == done
+    failed = CaseFailed("b", CaseRaised("LabelError", "label 2 is absent", detail="tb"), 0.2)
+    copy = pickle.loads(pickle.dumps(failed))
+    assert (copy.case_id, copy.elapsed, type(copy.failure)) == ("b", 0.2, CaseRaised)
+    assert (copy.failure.kind, copy.failure.message, copy.failure.detail) == (
+        "LabelError",
+        "label 2 is absent",
+        "tb",
+    )

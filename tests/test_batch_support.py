@@ -119,7 +119,7 @@ def read_rows(path: Path, *, drop_timing: bool = True) -> list[dict[str, str]]:
 
 
 def test_workers_run_the_curvature_engine_on_one_thread(monkeypatch) -> None:
-    from lesioncurv.batch.worker import CaseWorker, WorkerSettings
+    from lesioncurv.batch.parent import CaseWorker, WorkerSettings
     from lesioncurv.config import load_config
 
     monkeypatch.delenv("LESIONCURV_THREADS", raising=False)

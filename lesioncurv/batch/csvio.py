@@ -29,7 +29,7 @@ from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from lesioncurv.batch.errors import BatchError, OutputConflictError
+from lesioncurv.batch.errors import BatchError, CaseFailure, OutputConflictError
 from lesioncurv.rows import TIMING_COLUMNS
 
 __all__ = [
@@ -37,6 +37,7 @@ __all__ = [
     "TIMING_COLUMNS",
     "Block",
     "ResultsFile",
+    "error_cell",
     "format_cell",
     "output_header",
 ]
@@ -76,6 +77,16 @@ def format_cell(value: Any) -> str:
     if "\n" in text or "\r" in text:
         text = text.replace("\r\n", " ").replace("\n", " ").replace("\r", " ")
     return text
+
+
+def error_cell(failure: CaseFailure) -> str:
+    """Return the ``error`` cell of a failed case: ``"<kind>: <message>"``.
+
+    The kind is :attr:`CaseFailure.kind <lesioncurv.batch.errors.CaseFailure.kind>`:
+    ``WorkerCrashed``, ``Timeout``, ``MemoryLimit``, or the type name of the
+    exception the case raised (``LabelError``, ...).
+    """
+    return f"{failure.kind}: {failure.message}"
 
 
 def output_header(row_columns: Sequence[str], extra_columns: Sequence[str]) -> list[str]:

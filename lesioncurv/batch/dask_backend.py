@@ -17,8 +17,9 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from lesioncurv.batch.cases import Case
-from lesioncurv.batch.errors import BatchError
-from lesioncurv.batch.worker import CaseResult, CaseWorker, WorkerSettings
+from lesioncurv.batch.errors import BatchError, WorkerCrashed
+from lesioncurv.batch.parent import CaseWorker, WorkerSettings
+from lesioncurv.batch.protocol import CaseFailed, CaseOutcome
 
 __all__ = ["case_worker_count", "close_case_workers", "run_case_on_dask_worker", "run_on_dask"]
 
@@ -43,8 +44,8 @@ def _import_distributed() -> Any:
     return distributed
 
 
-def run_case_on_dask_worker(case: Case, settings: WorkerSettings, token: str) -> CaseResult:
-    """Return one case's result, computed in this Dask thread's child process (a Dask task)."""
+def run_case_on_dask_worker(case: Case, settings: WorkerSettings, token: str) -> CaseOutcome:
+    """Return one case's outcome, computed in this Dask thread's child process (a Dask task)."""
     key = (token, threading.get_ident())
     now = time.monotonic()
     with _children_lock:
@@ -86,12 +87,12 @@ def run_on_dask(
     *,
     address: str,
     settings: WorkerSettings,
-    on_result: Callable[[Case, CaseResult], None],
+    on_result: Callable[[Case, CaseOutcome], None],
 ) -> None:
     """Run every case as a task on the scheduler at ``address``, calling ``on_result`` as each ends.
 
     A task lost with its Dask worker (Dask retries it on others, then gives
-    up with ``KilledWorker``) becomes a ``WorkerCrashed`` error result. On
+    up with ``KilledWorker``) becomes a :class:`~lesioncurv.batch.errors.WorkerCrashed` failure. On
     KeyboardInterrupt the tasks are cancelled, this batch's children are
     closed on every worker, and the exception propagates.
 
@@ -124,18 +125,12 @@ def run_on_dask(
         for future in distributed.as_completed(list(futures), loop=client.loop):
             case = futures[future]
             try:
-                result = future.result()
+                outcome = future.result()
             except BatchError:
                 raise
             except Exception as error:
-                result = CaseResult(
-                    case.case_id,
-                    None,
-                    "WorkerCrashed: the Dask task was lost "
-                    f"({type(error).__name__}: {error})".replace("\n", " "),
-                    0.0,
-                )
-            on_result(case, result)
+                outcome = CaseFailed(case.case_id, WorkerCrashed.task_lost(error), 0.0)
+            on_result(case, outcome)
     except BaseException:
         with contextlib.suppress(Exception):
             client.cancel(list(futures), force=True)

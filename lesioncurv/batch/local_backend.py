@@ -10,11 +10,18 @@ from __future__ import annotations
 import queue
 import threading
 from collections.abc import Callable, Sequence
+from typing import TypeAlias
 
 from lesioncurv.batch.cases import Case
-from lesioncurv.batch.worker import CaseResult, CaseWorker, WorkerSettings
+from lesioncurv.batch.errors import CaseInterrupted
+from lesioncurv.batch.parent import CaseWorker, WorkerSettings
+from lesioncurv.batch.protocol import CaseFailed, CaseOutcome
 
 __all__ = ["run_locally"]
+
+#: What a worker thread reports: a finished case, the error that ended the
+#: thread, or None when it has no more work.
+_Report: TypeAlias = tuple[Case, CaseOutcome] | BaseException | None
 
 
 def run_locally(
@@ -22,7 +29,7 @@ def run_locally(
     *,
     jobs: int,
     settings: WorkerSettings,
-    on_result: Callable[[Case, CaseResult], None],
+    on_result: Callable[[Case, CaseOutcome], None],
 ) -> None:
     """Run every case in ``jobs`` isolated worker processes, calling ``on_result`` as each ends.
 
@@ -41,55 +48,64 @@ def run_locally(
     todo: queue.SimpleQueue[Case] = queue.SimpleQueue()
     for case in cases:
         todo.put(case)
-    done: queue.SimpleQueue[tuple[str, Case | None, CaseResult | BaseException | None]]
-    done = queue.SimpleQueue()
-    stop = threading.Event()
+    reports: queue.SimpleQueue[_Report] = queue.SimpleQueue()
     workers = [CaseWorker(settings) for _ in range(min(jobs, len(cases)))]
-
-    def drive(worker: CaseWorker) -> None:
-        """Feed cases to one worker until none is left or the batch stops."""
-        try:
-            while not stop.is_set():
-                try:
-                    case = todo.get_nowait()
-                except queue.Empty:
-                    return
-                result = worker.run(case)
-                if not stop.is_set():
-                    done.put(("result", case, result))
-        except BaseException as error:
-            if not stop.is_set():
-                done.put(("fatal", None, error))
-        finally:
-            done.put(("exit", None, None))
-
     threads = [
-        threading.Thread(target=drive, args=(worker,), name=f"lesioncurv-batch-{n}", daemon=True)
+        threading.Thread(
+            target=_drive, args=(worker, todo, reports), name=f"lesioncurv-batch-{n}", daemon=True
+        )
         for n, worker in enumerate(workers)
     ]
     for thread in threads:
         thread.start()
-    running = len(threads)
+    completed = False
     try:
-        while running:
-            try:
-                kind, finished, outcome = done.get(timeout=0.5)  # a timeout keeps Ctrl-C prompt
-            except queue.Empty:
-                continue
-            if kind == "exit":
-                running -= 1
-            elif kind == "fatal":
-                assert isinstance(outcome, BaseException)
-                raise outcome
-            else:
-                assert finished is not None and isinstance(outcome, CaseResult)
-                on_result(finished, outcome)
+        _hand_over(reports, len(threads), on_result)
+        completed = True
     finally:
-        stop.set()
-        if running:
+        if not completed:
             for worker in workers:
-                worker.interrupt()
+                worker.interrupt()  # its thread then stops at once, reporting nothing more
         for thread in threads:
             thread.join(timeout=10)
         for worker in workers:
             worker.close()
+
+
+def _drive(
+    worker: CaseWorker, todo: queue.SimpleQueue[Case], reports: queue.SimpleQueue[_Report]
+) -> None:
+    """Feed cases to one worker until none is left or the worker is interrupted."""
+    try:
+        while True:
+            try:
+                case = todo.get_nowait()
+            except queue.Empty:
+                return
+            outcome = worker.run(case)
+            if isinstance(outcome, CaseFailed) and isinstance(outcome.failure, CaseInterrupted):
+                return
+            reports.put((case, outcome))
+    except BaseException as error:
+        reports.put(error)
+    finally:
+        reports.put(None)
+
+
+def _hand_over(
+    reports: queue.SimpleQueue[_Report],
+    running: int,
+    on_result: Callable[[Case, CaseOutcome], None],
+) -> None:
+    """Pass every finished case to ``on_result`` until ``running`` threads have stopped."""
+    while running:
+        try:
+            report = reports.get(timeout=0.5)  # a timeout keeps Ctrl-C prompt
+        except queue.Empty:
+            continue
+        if report is None:
+            running -= 1
+        elif isinstance(report, BaseException):
+            raise report
+        else:
+            on_result(*report)

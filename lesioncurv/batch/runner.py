@@ -17,9 +17,10 @@ from tqdm import tqdm
 
 from lesioncurv._version import __version__
 from lesioncurv.batch.cases import Case, read_cases_csv
-from lesioncurv.batch.csvio import ResultsFile, output_header
-from lesioncurv.batch.errors import BatchError
-from lesioncurv.batch.worker import CaseResult, WorkerSettings
+from lesioncurv.batch.csvio import ResultsFile, error_cell, output_header
+from lesioncurv.batch.errors import BatchError, CaseFailure, CaseRaised
+from lesioncurv.batch.parent import WorkerSettings
+from lesioncurv.batch.protocol import CaseFailed, CaseOutcome
 
 __all__ = ["BatchSummary", "default_jobs", "run_batch"]
 
@@ -96,12 +97,32 @@ def _extra_columns(cases: Iterable[Case]) -> list[str]:
     return list(names)
 
 
-def _error_row(case: Case, error: str, elapsed: float) -> dict[str, Any]:
+def _read_unique_cases(cases: Sequence[Case] | str | os.PathLike[str]) -> list[Case]:
+    """Return the cases as a list (read from a cases CSV when given a path), ids unique.
+
+    Raises
+    ------
+    BatchError
+        Two cases share an id.
+    """
+    if isinstance(cases, str | os.PathLike):
+        cases = read_cases_csv(cases)
+    cases = list(cases)
+    seen: set[str] = set()
+    repeated: set[str] = set()
+    for case in cases:
+        (repeated if case.case_id in seen else seen).add(case.case_id)
+    if repeated:
+        raise BatchError(f"case ids repeat: {', '.join(sorted(repeated)[:5])}")
+    return cases
+
+
+def _error_row(case: Case, failure: CaseFailure, elapsed: float) -> dict[str, Any]:
     """Return the single row that stands for a failed case (feature cells empty)."""
     return {
         "case_id": case.case_id,
         "status": "error",
-        "error": error,
+        "error": error_cell(failure),
         "source": case.mask,
         "image": case.image,
         "label": case.label,
@@ -110,30 +131,90 @@ def _error_row(case: Case, error: str, elapsed: float) -> dict[str, Any]:
     }
 
 
-def _case_rows(case: Case, result: CaseResult, header: Sequence[str]) -> list[dict[str, Any]]:
-    """Return the output rows of one case result, turning contract breaches into an error row."""
-    if result.error is not None:
-        return [_error_row(case, result.error, result.elapsed)]
-    if not result.rows:
-        return [_error_row(case, "BatchError: the case produced no rows", result.elapsed)]
+def _contract_breach(message: str) -> CaseRaised:
+    """Return the failure of a case whose rows break the case function's contract."""
+    return CaseRaised.from_exception(BatchError(message))
+
+
+def _case_rows(case: Case, outcome: CaseOutcome, header: Sequence[str]) -> list[dict[str, Any]]:
+    """Return the output rows of one case's outcome, turning contract breaches into an error row."""
+    if isinstance(outcome, CaseFailed):
+        return [_error_row(case, outcome.failure, outcome.elapsed)]
+    if not outcome.rows:
+        return [_error_row(case, _contract_breach("the case produced no rows"), outcome.elapsed)]
     known = set(header)
     rows = []
-    for produced in result.rows:
+    for produced in outcome.rows:
         row = dict(produced)
         unknown = [name for name in row if name not in known]
         if unknown:
-            message = (
-                "BatchError: the case's rows hold columns that row_columns() does not list: "
+            breach = _contract_breach(
+                "the case's rows hold columns that row_columns() does not list: "
                 + ", ".join(unknown[:5])
             )
-            return [_error_row(case, message, result.elapsed)]
+            return [_error_row(case, breach, outcome.elapsed)]
         row["case_id"] = case.case_id
         row.setdefault("status", "ok")
         if row.get("elapsed_s") is None:
-            row["elapsed_s"] = result.elapsed
+            row["elapsed_s"] = outcome.elapsed
         row.update(case.extra)
         rows.append(row)
     return rows
+
+
+class _Recorder:
+    """The ``on_result`` of a batch: each finished case goes to the output, the counts,
+    the log and the progress bar, in the calling (main) thread."""
+
+    def __init__(
+        self,
+        results: ResultsFile,
+        header: Sequence[str],
+        *,
+        total: int,
+        skipped: int,
+        progress: bool,
+    ) -> None:
+        self.results = results
+        self.header = header
+        self.skipped = skipped
+        self.ok = 0
+        self.failed = 0
+        self.bar = tqdm(
+            total=total,
+            initial=skipped,
+            disable=not progress,
+            file=sys.stderr,
+            unit="case",
+            dynamic_ncols=True,
+            desc="lesioncurv",
+        )
+
+    def __call__(self, case: Case, outcome: CaseOutcome) -> None:
+        """Append one case's rows durably, then count, log and advance the bar."""
+        rows = _case_rows(case, outcome, self.header)
+        block = self.results.render_block(case.case_id, rows)
+        self.results.append(block)
+        if block.ok:
+            self.ok += 1
+            logger.info("%s ok: %d row(s) in %.2f s", case.case_id, len(rows), outcome.elapsed)
+        else:
+            self.failed += 1
+            reason = next(
+                (
+                    str(row["error"])
+                    for row in rows
+                    if row.get("status") != "ok" and row.get("error")
+                ),
+                "a row has status other than ok",
+            )
+            # INFO, like ok cases: the row records the failure; WARNING is
+            # kept for the batch as a whole (and reaches stderr unconfigured)
+            logger.info("%s failed: %s", case.case_id, reason)
+            if isinstance(outcome, CaseFailed) and outcome.failure.detail:
+                logger.info("%s traceback:\n%s", case.case_id, outcome.failure.detail)
+        self.bar.set_postfix(ok=self.ok + self.skipped, failed=self.failed, refresh=False)
+        self.bar.update(1)
 
 
 @contextlib.contextmanager
@@ -208,164 +289,157 @@ def run_batch(
     Parameters
     ----------
     cases : sequence of Case, or path
-        The cases (a path is read with :func:`read_cases_csv`). Case ids must
-        be unique.
+        The cases, with unique ids (a path is read with :func:`read_cases_csv`).
     output_csv : str or path-like
-        Written as each case finishes (one durable append per case), then
-        reordered into the order of ``cases`` when the batch completes.
+        Appended to as each case finishes (one durable write per case), then
+        put in the order of ``cases`` when the batch completes.
     config : mapping, path or None
         Extraction configuration (validated with ``load_config``).
     jobs : int or None
-        Local worker processes; default: every core this process may use.
-        Ignored with ``scheduler``.
+        Local worker processes (default: every core this process may use).
     scheduler : str or None
         Address of a running ``dask.distributed`` scheduler
-        (``tcp://host:8786``) to run the cases on instead of locally.
-    case_timeout : float or None
-        Seconds one case may run before its worker is killed and the case
-        becomes a ``Timeout`` error row.
-    memory_limit : int or None
-        Bytes of resident memory a worker process may use before it is killed
-        and the case becomes a ``MemoryLimit`` error row.
+        (``tcp://host:8786``) to run the cases on instead (``jobs`` is ignored).
+    case_timeout, memory_limit : float, int or None
+        Seconds one case may run, and bytes of resident memory its worker
+        process may use, before the worker is killed and the case becomes a
+        ``Timeout`` or ``MemoryLimit`` error row.
     resume : bool
         Keep the finished (ok) cases of an existing ``output_csv`` and run only
-        the others (failed cases are run again). ``False`` starts afresh.
+        the others (failed cases run again); ``False`` starts afresh.
     progress : bool or None
         Progress bar on stderr; ``None``: when stderr is a terminal.
     log_file : str, path-like or None
-        Append a line per case (and the tracebacks of unexpected errors, and the
-        worker processes' stderr) to this file.
-    case_function : callable or None
-        ``f(mask, *, label, config, image, case_id) -> list[dict]``, a
-        module-level function; default :func:`lesioncurv.rows.extract`.
-    columns : sequence of str or None
-        Feature row columns; default ``lesioncurv.rows.row_columns(config)``.
+        Append a line per case, the tracebacks of unexpected errors and the
+        worker processes' stderr to this file.
+    case_function, columns : callable, sequence of str or None
+        A module-level ``f(mask, *, label, config, image, case_id) -> list[dict]``
+        and its feature row columns; default :func:`lesioncurv.rows.extract`
+        and ``lesioncurv.rows.row_columns(config)``.
 
     Returns
     -------
     BatchSummary
-        ``ok``/``failed`` count the cases run by this call, ``skipped`` those
-        already done; ``summary.all_ok`` says whether every case has rows.
+        ``ok``/``failed`` count the cases this call ran, ``skipped`` those already done.
 
     Raises
     ------
     BatchError
-        Bad options, duplicate case ids, a worker process that cannot start,
-        an unreachable scheduler.
+        Bad options, repeated case ids, a worker that cannot start, an
+        unreachable scheduler.
     OutputConflictError
-        ``output_csv`` exists with other columns, configuration or lesioncurv
-        version (and ``resume`` is true), or another batch is writing to it.
+        ``output_csv`` holds other columns, configuration or lesioncurv
+        version (when resuming), or another batch is writing to it.
     KeyboardInterrupt
-        After Ctrl-C or SIGTERM: every case finished so far is in the file;
-        running the same call again resumes.
+        After Ctrl-C or SIGTERM, every finished case in the file; the same call resumes.
     """
     started = time.monotonic()
-    if isinstance(cases, str | os.PathLike):
-        cases = read_cases_csv(cases)
-    cases = list(cases)
-    seen: set[str] = set()
-    repeated: set[str] = set()
-    for case in cases:
-        (repeated if case.case_id in seen else seen).add(case.case_id)
-    if repeated:
-        raise BatchError(f"case ids repeat: {', '.join(sorted(repeated)[:5])}")
+    cases = _read_unique_cases(cases)
     jobs = _check_options(jobs, case_timeout, memory_limit)
     config = _validated_config(config)
-    header = output_header(_feature_columns(config, columns), _extra_columns(cases))
-    output = os.fspath(output_csv)
-    settings = WorkerSettings(
-        config=config,
-        case_function=case_function,
-        case_timeout=case_timeout,
-        memory_limit=memory_limit,
-        stderr_path=os.fspath(log_file) if log_file is not None else None,
+    stderr_path = None if log_file is None else os.fspath(log_file)
+    return _run(
+        cases,
+        os.fspath(output_csv),
+        header=output_header(_feature_columns(config, columns), _extra_columns(cases)),
+        settings=WorkerSettings(config, case_function, case_timeout, memory_limit, stderr_path),
+        backend=_Backend(scheduler, jobs),
+        resume=resume,
+        progress=sys.stderr.isatty() if progress is None else progress,
+        log_file=log_file,
+        started=started,
     )
-    if progress is None:
-        progress = sys.stderr.isatty()
 
+
+@dataclass(frozen=True)
+class _Backend:
+    """Where the cases run: on the Dask scheduler ``scheduler``, else in ``jobs`` local workers."""
+
+    scheduler: str | None
+    jobs: int
+
+    def __str__(self) -> str:
+        if self.scheduler is not None:
+            return f"Dask scheduler {self.scheduler}"
+        return f"{self.jobs} local worker(s)"
+
+    def run(
+        self,
+        cases: Sequence[Case],
+        settings: WorkerSettings,
+        on_result: Callable[[Case, CaseOutcome], None],
+    ) -> None:
+        """Run every case, calling ``on_result`` in this thread as each one ends."""
+        if self.scheduler is not None:
+            from lesioncurv.batch.dask_backend import run_on_dask
+
+            run_on_dask(cases, address=self.scheduler, settings=settings, on_result=on_result)
+        else:
+            from lesioncurv.batch.local_backend import run_locally
+
+            run_locally(cases, jobs=self.jobs, settings=settings, on_result=on_result)
+
+
+def _pending_cases(results: ResultsFile, cases: Sequence[Case]) -> list[Case]:
+    """Return the cases the output does not hold yet, warning about what resuming found."""
+    if results.dropped_partial:
+        logger.warning("%s: dropped a partial last line (an interrupted write)", results.path)
+    strangers = sorted(set(results.kept) - {case.case_id for case in cases})
+    if strangers:
+        logger.warning(
+            "%s keeps rows of %d case(s) that are not in this batch (%s); if the cases "
+            "CSV was reordered, give it a case_id/ID column and start a new output",
+            results.path,
+            len(strangers),
+            ", ".join(strangers[:3]) + (", ..." if len(strangers) > 3 else ""),
+        )
+    return [case for case in cases if case.case_id not in results.kept]
+
+
+def _run(
+    cases: Sequence[Case],
+    output: str,
+    *,
+    header: list[str],
+    settings: WorkerSettings,
+    backend: _Backend,
+    resume: bool,
+    progress: bool,
+    log_file: str | os.PathLike[str] | None,
+    started: float,
+) -> BatchSummary:
+    """Return the summary of running the cases the output lacks, logging to ``log_file``."""
+    case_ids = [case.case_id for case in cases]
     with _log_to(log_file):
         results = ResultsFile.open(
             output,
             header,
-            config=config,
+            config=settings.config,
             version=__version__,
             resume=resume,
-            case_ids=[case.case_id for case in cases],
+            case_ids=case_ids,
         )
-        if results.dropped_partial:
-            logger.warning("%s: dropped a partial last line (an interrupted write)", output)
-        pending = [case for case in cases if case.case_id not in results.kept]
-        strangers = sorted(set(results.kept) - {case.case_id for case in cases})
-        if strangers:
-            logger.warning(
-                "%s keeps rows of %d case(s) that are not in this batch (%s); if the cases "
-                "CSV was reordered, give it a case_id/ID column and start a new output",
-                output,
-                len(strangers),
-                ", ".join(strangers[:3]) + (", ..." if len(strangers) > 3 else ""),
-            )
+        pending = _pending_cases(results, cases)
         skipped = len(cases) - len(pending)
-        where = f"Dask scheduler {scheduler}" if scheduler else f"{jobs} local worker(s)"
         logger.info(
-            "batch of %d cases (%d already done) on %s -> %s", len(cases), skipped, where, output
+            "batch of %d cases (%d already done) on %s -> %s", len(cases), skipped, backend, output
         )
-        counts = {"ok": 0, "failed": 0}
-        bar = tqdm(
-            total=len(cases),
-            initial=skipped,
-            disable=not progress,
-            file=sys.stderr,
-            unit="case",
-            dynamic_ncols=True,
-            desc="lesioncurv",
-        )
-
-        def record(case: Case, result: CaseResult) -> None:
-            """Append one case's rows durably, then count, log and advance the bar."""
-            block = results.render_block(case.case_id, _case_rows(case, result, header))
-            results.append(block)
-            if block.ok:
-                counts["ok"] += 1
-                logger.info(
-                    "%s ok: %d row(s) in %.2f s", case.case_id, len(block.lines), result.elapsed
-                )
-            else:
-                counts["failed"] += 1
-                reason = result.error or "a row has status other than ok"
-                # INFO, like ok cases: the row records the failure; WARNING is
-                # kept for the batch as a whole (and reaches stderr unconfigured)
-                logger.info("%s failed: %s", case.case_id, reason)
-                if result.detail:
-                    logger.info("%s traceback:\n%s", case.case_id, result.detail)
-            bar.set_postfix(ok=counts["ok"] + skipped, failed=counts["failed"], refresh=False)
-            bar.update(1)
-
+        record = _Recorder(results, header, total=len(cases), skipped=skipped, progress=progress)
         try:
             with _sigterm_as_interrupt():
-                if scheduler is not None:
-                    from lesioncurv.batch.dask_backend import run_on_dask
-
-                    run_on_dask(pending, address=scheduler, settings=settings, on_result=record)
-                else:
-                    from lesioncurv.batch.local_backend import run_locally
-
-                    run_locally(pending, jobs=jobs, settings=settings, on_result=record)
-                results.finish([case.case_id for case in cases])
+                backend.run(pending, settings, record)
+                results.finish(case_ids)
         except KeyboardInterrupt:
             logger.warning(
                 "interrupted after %d case(s); run the same command again to resume",
-                counts["ok"] + counts["failed"],
+                record.ok + record.failed,
             )
             raise
         finally:
-            bar.close()
+            record.bar.close()
             results.close()
         summary = BatchSummary(
-            ok=counts["ok"],
-            failed=counts["failed"],
-            skipped=skipped,
-            elapsed=time.monotonic() - started,
-            output=output,
+            record.ok, record.failed, skipped, time.monotonic() - started, output
         )
         logger.info("summary: %s", summary)
     return summary
