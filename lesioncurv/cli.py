@@ -205,8 +205,10 @@ def _parser() -> argparse.ArgumentParser:
 
     config = commands.add_parser(
         "config",
-        help="print the default configuration (YAML)",
-        description="Print the default configuration, or validate and print a given one.",
+        help="print the default configuration (commented YAML)",
+        description="Print the default configuration as YAML with a comment per key and every "
+        "surface mode's options, or validate a given one and print it in full (exit status 2 "
+        "and a message naming the file and key when it is invalid).",
     )
     config.add_argument("file", nargs="?", help="a configuration to validate and print in full")
     config.add_argument("-o", "--output", help="write to this file instead of stdout")

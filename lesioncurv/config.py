@@ -1,314 +1,453 @@
-"""Extraction configuration: defaults, loading from YAML/JSON/dict, validation.
+"""Extraction configuration: each stage's options composed, read from YAML/JSON/dicts, written back.
 
-A configuration is a plain nested ``dict`` (so it prints as YAML and travels to
-worker processes unchanged). :func:`load_config` merges the user's keys over
-:data:`DEFAULT_CONFIG` and rejects unknown keys and bad values with a
-:class:`~lesioncurv.errors.ConfigError` that names them by their dotted path
-(``spectrum.bins``) and the file they came from.
+:func:`load_config` returns an :class:`ExtractionConfig`, a frozen object made
+of the stages' own option classes — the surfaces (each mode's options class,
+:data:`lesioncurv.surface.SURFACE_MODES`),
+:class:`~lesioncurv.curvature.options.CurvatureOptions` and
+:class:`~lesioncurv.descriptors.options.DescriptorOptions` — so every rule is
+written once, beside the code that obeys it. The file format is flat
+(``normals``, ``methods``, ``spectrum``, ... at the top level, see
+:data:`DEFAULT_CONFIG`), and an ExtractionConfig is also a read-only mapping
+over those keys with plain values (``config["surfaces"][0]["options"]``).
+
+Errors are :class:`~lesioncurv.errors.ConfigError` naming the file (or
+``<config dict>``) and the dotted key: ``my.yaml: 'surfaces.fine.options.sigma_mm'
+must be > 0; got -1``. Files must be UTF-8; YAML duplicate keys, nesting deeper
+than :data:`MAX_NESTING` and files over :data:`MAX_FILE_BYTES` are refused, and
+YAML numbers such as ``1e6`` read as numbers (PyYAML alone reads them as text).
+:func:`config_to_yaml` writes a configuration back with a comment per key and
+every surface mode's options.
 """
 
 from __future__ import annotations
 
-import copy
 import json
-import math
-from collections.abc import Callable, Mapping
+import re
+import textwrap
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 
-from lesioncurv.descriptors import (
-    DEFAULT_ALIGNMENT_ANGLE_DEGREES,
-    DEFAULT_FLAT_TOLERANCE,
-    DEFAULT_SPECTRUM_BINS,
-    METHODS,
-    QUANTITIES,
-    SpectrumBins,
-)
+from lesioncurv.curvature.options import CurvatureOptions
+from lesioncurv.descriptors import METHODS
+from lesioncurv.descriptors.options import DescriptorOptions
 from lesioncurv.errors import ConfigError
-from lesioncurv.surface import DEFAULT_SURFACE_MODE, SURFACE_MODES
+from lesioncurv.options import (
+    Location,
+    Options,
+    check_keys,
+    choice,
+    custom,
+    parse_choice,
+    parse_integer,
+    parse_sequence,
+    section,
+    shown,
+)
+from lesioncurv.surface import COMPONENT_RULES, DEFAULT_SURFACE_MODE, SURFACE_MODES, mode_options
 
 __all__ = [
     "CURVATURE_METHODS",
     "DEFAULT_CONFIG",
+    "MAX_FILE_BYTES",
+    "MAX_NESTING",
+    "ExtractionConfig",
+    "SurfaceSpec",
     "config_to_yaml",
     "load_config",
 ]
 
-#: Curvature method families a row can describe (SPEC.md, "The six curvature
-#: methods"; the triangular family holds both the paper's H and G).
+#: Curvature method families a row can describe (docs/methods.md; the
+#: triangular family holds both the paper's H and G).
 CURVATURE_METHODS: tuple[str, ...] = tuple(METHODS)
-NORMAL_OPTIONS = ("tip", "angle", "area", "max")
-WEIGHTING_OPTIONS = ("paper", "area")
-COMPONENT_OPTIONS = ("merge", "split")
 
-DEFAULT_CONFIG: dict[str, Any] = {
-    # None: every nonzero label of the mask, each its own lesion (or lesions).
-    "labels": None,
-    # "merge": one row per label; "split": one row per connected component.
-    "components": "merge",
-    # One entry per surface the row describes; more than one gives multi-scale
-    # rows whose descriptor columns are prefixed by each surface's name.
-    "surfaces": [{"name": DEFAULT_SURFACE_MODE, "mode": DEFAULT_SURFACE_MODE}],
-    "normals": "tip",
-    # "area" (φ'·A_t) wins the anisotropic-phantom benchmark and the irregular-mesh
-    # torus experiment, and classifies as well as "paper" (docs/surfaces.md, "The default").
-    "weighting": "area",
-    "normal_iterations": 1,
-    "methods": list(CURVATURE_METHODS),
-    "percentiles": [5, 25, 50, 75, 95],
-    # Fixed bin edges per quantity, so every row has the same columns. Each axis
-    # is either an explicit increasing edge list or {range: [low, high], bins: n}.
-    # Absolute axes are in the quantity's unit (1/mm; kappa_G for G), normalised
-    # axes are kappa·R_eq (dimensionless, 1 on a sphere).
-    "spectrum": {
-        quantity: {
-            axis: [float(edge) for edge in getattr(bins, axis)]
-            for axis in ("absolute", "normalised")
-            if getattr(bins, axis)
-        }
-        for quantity, bins in DEFAULT_SPECTRUM_BINS.items()
-    },
-    # |kappa_G|·R_eq below this counts as flat (dimensionless).
-    "flat_tolerance": DEFAULT_FLAT_TOLERANCE,
-    # Slice-axis alignment of the principal direction, a voxel-anisotropy probe.
-    "directions": True,
-    "alignment_angle_degrees": DEFAULT_ALIGNMENT_ANGLE_DEGREES,
-}
+#: Largest label value (NIfTI and ITK label images are at most 32-bit).
+MAX_LABEL = 2**31
+#: Most labels listed (more: use ``labels: null``, every label).
+MAX_LABELS = 65536
+#: Most surfaces per row (each adds ~800 columns and one meshing per lesion).
+MAX_SURFACES = 16
+#: Deepest nesting of a configuration file (the real format needs 5 levels).
+MAX_NESTING = 20
+#: Largest configuration file (a full one with explicit edges is ~100 kB).
+MAX_FILE_BYTES = 4 * 1024 * 1024
 
 
-def _fail(where: str, key: str, problem: str) -> ConfigError:
-    return ConfigError(f"{where}: '{key}' {problem}")
+@dataclass(frozen=True)
+class SurfaceSpec:
+    """One surface each row describes: column prefix, surface mode and that mode's options.
+
+    Made (and checked) by :class:`ExtractionConfig`.
+    """
+
+    name: str
+    mode: str
+    options: Options
+
+    def to_mapping(self) -> dict[str, Any]:
+        """Return ``{"name", "mode", "options"}`` with the options as plain values."""
+        return {"name": self.name, "mode": self.mode, "options": self.options.to_mapping()}
 
 
-def _check_choice(value: Any, choices: tuple[str, ...], where: str, key: str) -> str:
-    if not isinstance(value, str) or value not in choices:
-        raise _fail(where, key, f"must be one of {', '.join(choices)}; got {value!r}")
-    return value
+def _parse_label(value: Any, at: Location) -> int:
+    return parse_integer(value, at, minimum=1, maximum=MAX_LABEL)
 
 
-def _check_int(value: Any, where: str, key: str, *, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise _fail(where, key, f"must be an integer ≥ {minimum}; got {value!r}")
-    return value
-
-
-def _check_number(value: Any, where: str, key: str, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise _fail(where, key, f"must be a finite number; got {value!r}")
-    if positive and value <= 0:
-        raise _fail(where, key, f"must be > 0; got {value!r}")
-    return float(value)
-
-
-def _check_range(value: Any, where: str, key: str) -> list[float]:
-    if not isinstance(value, list | tuple) or len(value) != 2:
-        raise _fail(where, key, f"must be a list [low, high]; got {value!r}")
-    low = _check_number(value[0], where, key)
-    high = _check_number(value[1], where, key)
-    if not low < high:
-        raise _fail(where, key, f"needs low < high; got {value!r}")
-    return [low, high]
-
-
-def _check_labels(value: Any, where: str) -> list[int] | None:
+def _parse_labels(value: Any, at: Location) -> tuple[int, ...] | None:
     if value is None:
         return None
-    if isinstance(value, int) and not isinstance(value, bool):
-        value = [value]
-    if not isinstance(value, list | tuple) or not value:
-        raise _fail(
-            where, "labels", f"must be null, an integer or a list of integers; got {value!r}"
+    labels = parse_sequence(value, at, _parse_label, max_items=MAX_LABELS, single=True)
+    if len(set(labels)) != len(labels):
+        twice = sorted({label for label in labels if labels.count(label) > 1})
+        raise at.error(f"lists labels more than once (each would give duplicate rows): {twice}")
+    return labels
+
+
+def _dump_labels(labels: tuple[int, ...] | None) -> list[int] | None:
+    return None if labels is None else list(labels)
+
+
+def _parse_surface(entry: Any, at: Location) -> SurfaceSpec:
+    if isinstance(entry, SurfaceSpec):
+        entry = {"name": entry.name, "mode": entry.mode, "options": entry.options}
+    if isinstance(entry, str):
+        entry = {"mode": entry}
+    if not isinstance(entry, Mapping):
+        raise at.error(
+            f"must be a mode name or a mapping of name, mode, options; got {shown(entry)}"
         )
-    return [_check_int(v, where, "labels", minimum=1) for v in value]
+    check_keys(entry, at, ("name", "mode", "options"))
+    mode = parse_choice(entry.get("mode"), at.key("mode"), tuple(SURFACE_MODES))
+    name = entry.get("name", mode)
+    if not isinstance(name, str) or not name.isidentifier() or len(name) > 64:
+        raise at.key("name").error(
+            f"must be an identifier-like name of at most 64 characters (it prefixes the "
+            f"columns); got {shown(name)}"
+        )
+    options = mode_options(
+        mode, entry.get("options"), where=at.source, path=f"surfaces.{name}.options"
+    )
+    return SurfaceSpec(name=name, mode=mode, options=options)
 
 
-def _check_methods(value: Any, where: str) -> list[str]:
-    if isinstance(value, str):
-        value = [value]
-    if not isinstance(value, list | tuple) or not value:
-        raise _fail(where, "methods", f"must be a non-empty list; got {value!r}")
-    methods = [_check_choice(v, CURVATURE_METHODS, where, "methods") for v in value]
-    if len(set(methods)) != len(methods):
-        raise _fail(where, "methods", f"lists a method twice: {methods!r}")
-    return methods
-
-
-def _check_percentiles(value: Any, where: str) -> list[float]:
-    if not isinstance(value, list | tuple) or not value:
-        raise _fail(where, "percentiles", f"must be a non-empty list; got {value!r}")
-    result = [_check_number(v, where, "percentiles") for v in value]
-    if any(not 0 <= p <= 100 for p in result) or sorted(set(result)) != result:
-        raise _fail(where, "percentiles", f"must be increasing values in [0, 100]; got {value!r}")
-    return [int(p) if float(p).is_integer() else p for p in result]
-
-
-def _check_surfaces(value: Any, where: str) -> list[dict[str, Any]]:
-    if isinstance(value, str | Mapping):
-        value = [value]
-    if not isinstance(value, list | tuple) or not value:
-        raise _fail(where, "surfaces", f"must be a non-empty list; got {value!r}")
-    surfaces: list[dict[str, Any]] = []
-    for entry in value:
-        if isinstance(entry, str):
-            entry = {"mode": entry}
-        if not isinstance(entry, Mapping):
-            raise _fail(
-                where, "surfaces", f"entries must be a mode name or a mapping; got {entry!r}"
-            )
-        unknown = sorted(set(entry) - {"name", "mode", "options"})
-        if unknown:
-            raise _fail(where, "surfaces", f"entry has unknown keys {unknown}")
-        mode = _check_choice(entry.get("mode"), tuple(SURFACE_MODES), where, "surfaces.mode")
-        name = entry.get("name", mode)
-        if not isinstance(name, str) or not name.isidentifier():
-            raise _fail(where, "surfaces.name", f"must be an identifier-like name; got {name!r}")
-        options = entry.get("options", {})
-        if not isinstance(options, Mapping):
-            raise _fail(where, "surfaces.options", f"must be a mapping; got {options!r}")
-        # Checked here, not at extraction, so a typo fails the run at once
-        # instead of turning every case of a batch into an error row.
-        allowed = SURFACE_MODES[mode].defaults
-        unknown = sorted(set(options) - set(allowed))
-        if unknown:
-            raise _fail(
-                where,
-                f"surfaces.{name}.options",
-                f"has unknown keys {unknown}; mode {mode!r} takes {sorted(allowed)}",
-            )
-        checked = {
-            key: _check_number(value, where, f"surfaces.{name}.options.{key}")
-            for key, value in options.items()
-        }
-        surfaces.append({"name": name, "mode": mode, "options": checked})
-    names = [s["name"] for s in surfaces]
+def _parse_surfaces(value: Any, at: Location) -> tuple[SurfaceSpec, ...]:
+    surfaces = parse_sequence(value, at, _parse_surface, max_items=MAX_SURFACES, single=True)
+    names = [surface.name for surface in surfaces]
     if len(set(names)) != len(names):
-        raise _fail(where, "surfaces", f"names must be unique; got {names}")
+        raise at.error(f"names must be unique (they prefix the columns); got {names}")
     return surfaces
 
 
-def _check_bool(value: Any, where: str, key: str) -> bool:
-    if not isinstance(value, bool):
-        raise _fail(where, key, f"must be true or false; got {value!r}")
-    return value
+def _dump_surfaces(surfaces: tuple[SurfaceSpec, ...]) -> list[dict[str, Any]]:
+    return [surface.to_mapping() for surface in surfaces]
 
 
-def _check_axis(value: Any, where: str, key: str) -> list[float]:
-    if isinstance(value, Mapping):
-        unknown = sorted(set(value) - {"range", "bins"})
-        if unknown or "range" not in value or "bins" not in value:
-            raise _fail(
-                where,
-                key,
-                f"must be an edge list or {{range: [low, high], bins: n}}; got {value!r}",
-            )
-        low, high = _check_range(value["range"], where, f"{key}.range")
-        bins = _check_int(value["bins"], where, f"{key}.bins", minimum=1)
-        return [float(edge) for edge in np.linspace(low, high, bins + 1)]
-    if not isinstance(value, list | tuple) or len(value) < 2:
-        raise _fail(where, key, f"must be an edge list of at least two numbers; got {value!r}")
-    # SpectrumBins checks that the edges increase (see _check_spectrum).
-    return [_check_number(edge, where, key) for edge in value]
+_DEFAULT_SURFACES = (
+    SurfaceSpec(
+        name=DEFAULT_SURFACE_MODE,
+        mode=DEFAULT_SURFACE_MODE,
+        options=SURFACE_MODES[DEFAULT_SURFACE_MODE].options(),
+    ),
+)
 
 
-def _check_spectrum(value: Any, where: str) -> dict[str, dict[str, list[float]]]:
-    if not isinstance(value, Mapping):
-        raise _fail(where, "spectrum", f"must be a mapping of quantity to axes; got {value!r}")
-    spectrum: dict[str, dict[str, list[float]]] = {}
-    for quantity, axes in value.items():
-        key = f"spectrum.{quantity}"
-        if quantity not in QUANTITIES:
-            raise _fail(where, key, f"is not a quantity; choose from {sorted(QUANTITIES)}")
-        if not isinstance(axes, Mapping) or not set(axes) <= {"absolute", "normalised"}:
-            raise _fail(
-                where, key, f"must map 'absolute' and/or 'normalised' to edges; got {axes!r}"
-            )
-        spectrum[quantity] = {
-            axis: _check_axis(axes[axis], where, f"{key}.{axis}") for axis in axes
-        }
+@dataclass(frozen=True, eq=False)
+class ExtractionConfig(Options, Mapping[str, Any]):
+    """A complete, validated extraction configuration (see :func:`load_config`).
+
+    Attributes are typed (``config.curvature.normals``, ``config.surfaces[0].options``);
+    as a mapping it holds the flat keys of the file format with plain values
+    (``config["normals"]``, ``dict(config)``). Two configurations are equal
+    when their mappings are.
+    """
+
+    labels: tuple[int, ...] | None = custom(
+        None,
+        "labels to describe: null (every nonzero label of the mask), a label or a list of "
+        "distinct labels in [1, 2^31]",
+        _parse_labels,
+        _dump_labels,
+    )
+    components: str = choice(
+        "merge",
+        COMPONENT_RULES,
+        "merge: one row per label; split: one row per connected component of each label",
+    )
+    surfaces: tuple[SurfaceSpec, ...] = custom(
+        _DEFAULT_SURFACES,
+        f"the surfaces each row describes (1-{MAX_SURFACES}): name (the columns' prefix), mode "
+        "and its options; more than one gives multi-scale rows",
+        _parse_surfaces,
+        _dump_surfaces,
+    )
+    # section() returns a dataclasses.field with a default_factory (no shared default).
+    curvature: CurvatureOptions = section(CurvatureOptions, "curvature options")  # noqa: RUF009
+    descriptors: DescriptorOptions = section(DescriptorOptions, "descriptors")  # noqa: RUF009
+
+    def __getitem__(self, key: str) -> Any:
+        return self.option_value(key)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.option_keys())
+
+    def __len__(self) -> int:
+        return len(self.option_keys())
+
+
+#: The default configuration as plain values (what ``lesioncurv config`` prints).
+DEFAULT_CONFIG: dict[str, Any] = dict(ExtractionConfig())
+
+
+# ----------------------------------------------------------------------------- reading files
+
+
+class _FileProblem(yaml.YAMLError):
+    """A YAML document the configuration refuses (duplicate key, too deep); message as given."""
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate keys and deep nesting and reads ``1e6`` as a float."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        # PyYAML composes nested nodes recursively: stop long before Python's limit.
+        self._depth += 1
         try:
-            SpectrumBins(**{axis: tuple(edges) for axis, edges in spectrum[quantity].items()})
-        except (ValueError, TypeError) as error:
-            raise _fail(where, key, str(error)) from error
-    return spectrum
+            if self._depth > MAX_NESTING:
+                line = self.peek_event().start_mark.line + 1
+                raise _FileProblem(f"nesting deeper than {MAX_NESTING} levels (line {line})")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if isinstance(node, yaml.MappingNode):
+            first_line: dict[Any, int] = {}
+            for key_node, _ in node.value:
+                if not isinstance(key_node, yaml.ScalarNode) or key_node.tag.endswith(":merge"):
+                    continue
+                key = self.construct_object(key_node)
+                line = key_node.start_mark.line + 1
+                if key in first_line:
+                    raise _FileProblem(
+                        f"duplicate key {key!r} on line {line} (first on line {first_line[key]})"
+                    )
+                first_line[key] = line
+        return super().construct_mapping(node, deep=deep)
 
 
-def _validate(raw: Mapping[str, Any], where: str) -> dict[str, Any]:
-    unknown = sorted(set(raw) - set(DEFAULT_CONFIG))
-    if unknown:
+# YAML 1.2 floats: PyYAML (YAML 1.1) wants a dot and a signed exponent, so
+# `1e6` or `1.5e3` would be strings. Integers stay integers.
+_FLOAT = re.compile(
+    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)[eE][-+]?[0-9]+
+    |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""",
+    re.VERBOSE,
+)
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+_StrictLoader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers if tag != _FLOAT_TAG]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_StrictLoader.add_implicit_resolver(_FLOAT_TAG, _FLOAT, list("-+0123456789."))
+
+
+def _load_yaml(text: str, where: str) -> Any:
+    loader = _StrictLoader(text)
+    try:
+        return loader.get_single_data()
+    except _FileProblem as error:
+        raise ConfigError(f"{where}: {error}") from None
+    except yaml.YAMLError as error:
+        raise ConfigError(f"{where}: not valid YAML ({error})") from error
+    finally:
+        loader.dispose()
+
+
+def _unique_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    result: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in result:
+            raise _FileProblem(f"duplicate key {key!r} in one JSON object")
+        result[key] = value
+    return result
+
+
+def _check_nesting(value: Any, where: str, depth: int = 1) -> None:
+    """Raise a ConfigError if lists/objects nest deeper than MAX_NESTING (JSON is a tree)."""
+    if depth > MAX_NESTING:
+        raise ConfigError(f"{where}: nesting deeper than {MAX_NESTING} levels")
+    children = (
+        value.values() if isinstance(value, dict) else value if isinstance(value, list) else ()
+    )
+    for child in children:
+        _check_nesting(child, where, depth + 1)
+
+
+def _load_json(text: str, where: str) -> Any:
+    try:
+        data = json.loads(text, object_pairs_hook=_unique_pairs)
+    except _FileProblem as error:
+        raise ConfigError(f"{where}: {error}") from None
+    except json.JSONDecodeError as error:
+        raise ConfigError(f"{where}: not valid JSON ({error})") from error
+    except RecursionError:
+        raise ConfigError(f"{where}: nesting deeper than {MAX_NESTING} levels") from None
+    _check_nesting(data, where)
+    return data
+
+
+def _read_config_file(path: Path) -> Any:
+    """Return the data of a YAML or JSON configuration file (None for an empty one)."""
+    where = str(path)
+    try:
+        with path.open("rb") as stream:
+            raw = stream.read(MAX_FILE_BYTES + 1)
+    except OSError as error:
+        raise ConfigError(f"{where}: cannot read configuration file ({error.strerror})") from error
+    if len(raw) > MAX_FILE_BYTES:
         raise ConfigError(
-            f"{where}: unknown keys {unknown}; allowed keys are {sorted(DEFAULT_CONFIG)}"
+            f"{where}: larger than {MAX_FILE_BYTES // 1024**2} MiB; not a configuration file"
         )
-    merged = {**copy.deepcopy(DEFAULT_CONFIG), **copy.deepcopy(dict(raw))}
-    checks: dict[str, Callable[[], Any]] = {
-        "labels": lambda: _check_labels(merged["labels"], where),
-        "components": lambda: _check_choice(
-            merged["components"], COMPONENT_OPTIONS, where, "components"
-        ),
-        "surfaces": lambda: _check_surfaces(merged["surfaces"], where),
-        "normals": lambda: _check_choice(merged["normals"], NORMAL_OPTIONS, where, "normals"),
-        "weighting": lambda: _check_choice(
-            merged["weighting"], WEIGHTING_OPTIONS, where, "weighting"
-        ),
-        "normal_iterations": lambda: _check_int(
-            merged["normal_iterations"], where, "normal_iterations", minimum=0
-        ),
-        "methods": lambda: _check_methods(merged["methods"], where),
-        "percentiles": lambda: _check_percentiles(merged["percentiles"], where),
-        "spectrum": lambda: _check_spectrum(merged["spectrum"], where),
-        "flat_tolerance": lambda: _check_number(
-            merged["flat_tolerance"], where, "flat_tolerance", positive=True
-        ),
-        "directions": lambda: _check_bool(merged["directions"], where, "directions"),
-        "alignment_angle_degrees": lambda: _check_number(
-            merged["alignment_angle_degrees"], where, "alignment_angle_degrees", positive=True
-        ),
-    }
-    return {key: checks[key]() for key in DEFAULT_CONFIG}
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        raise ConfigError(
+            f"{where}: not UTF-8 text (byte {raw[error.start]:#04x} at offset {error.start})"
+        ) from None
+    if path.suffix.lower() == ".json":
+        return _load_json(text, where)
+    return _load_yaml(text, where)
 
 
-def load_config(config: str | Path | Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """Return a complete, validated configuration dict.
+def load_config(
+    config: str | Path | Mapping[str, Any] | ExtractionConfig | None = None,
+) -> ExtractionConfig:
+    """Return a complete, validated configuration.
 
     Parameters
     ----------
-    config : str, Path, mapping or None
-        ``None`` gives the defaults; a mapping is validated and merged over the
+    config : str, Path, mapping, ExtractionConfig or None
+        ``None`` gives the defaults; a mapping of the flat keys (see
+        :data:`DEFAULT_CONFIG`) is validated, missing keys taking their
         defaults; a path names a YAML (``.yaml``/``.yml``) or JSON (``.json``)
-        file holding such a mapping.
+        file holding such a mapping; an ExtractionConfig is returned as is.
+
+    Returns
+    -------
+    ExtractionConfig
+        Typed attributes, and a read-only mapping over the flat keys.
 
     Raises
     ------
     ConfigError
-        Unknown keys, bad values, or an unreadable file; the message names the
-        file (or ``<config dict>``) and the key.
+        Unknown keys, bad values, or an unreadable, non-UTF-8, malformed,
+        too deep or too large file, or duplicate keys in it; the message names
+        the file (or ``<config dict>``) and the dotted key.
     """
     if config is None:
-        return _validate({}, "<default config>")
+        return ExtractionConfig()
+    if isinstance(config, ExtractionConfig):
+        return config
     if isinstance(config, Mapping):
-        return _validate(config, "<config dict>")
+        return ExtractionConfig.from_mapping(config, where="<config dict>")
     path = Path(config)
-    where = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise ConfigError(f"{where}: cannot read configuration file ({error.strerror})") from error
-    try:
-        if path.suffix.lower() == ".json":
-            data = json.loads(text)
+    data = _read_config_file(path)
+    return ExtractionConfig.from_mapping({} if data is None else data, where=str(path))
+
+
+# ----------------------------------------------------------------------------- writing YAML
+
+_WIDTH = 96
+
+
+def _comment(text: str, indent: str = "", lead: str = "") -> list[str]:
+    """Return ``text`` as ``#`` comment lines of at most _WIDTH characters."""
+    return textwrap.wrap(
+        text,
+        _WIDTH,
+        initial_indent=f"{indent}# {lead}",
+        subsequent_indent=f"{indent}# {lead}    ",
+        break_on_hyphens=False,
+    )
+
+
+def _yaml_lines(key: str, value: Any, indent: str = "") -> list[str]:
+    """Return ``key: value`` as YAML lines; lists of numbers stay on one (wrapped) line."""
+    scalar = not isinstance(value, list | dict)
+    text = yaml.safe_dump(
+        {key: value},
+        sort_keys=False,
+        default_flow_style=False if scalar else None,
+        allow_unicode=True,
+        width=_WIDTH,
+    )
+    return [indent + line for line in text.splitlines()]
+
+
+def _surface_lines(surface: SurfaceSpec) -> list[str]:
+    lines = [f"- {_yaml_lines('name', surface.name)[0]}", *_yaml_lines("mode", surface.mode, "  ")]
+    items = list(surface.options.option_items())
+    if items:
+        lines.append("  options:")
+        for key, doc, value in items:
+            lines += _comment(doc, "    ") + _yaml_lines(key, value, "    ")
+    return lines
+
+
+def _mode_catalogue() -> list[str]:
+    """Return comment lines listing every surface mode, its options, their defaults and docs."""
+    lines = _comment(
+        "Surface modes for `surfaces` (options left out take the defaults shown here):"
+    )
+    keys = {name: mode.options.option_keys() for name, mode in SURFACE_MODES.items()}
+    for name, mode in SURFACE_MODES.items():
+        # A mode whose options include another's lists only its own.
+        bases = [
+            other
+            for other in keys
+            if other != name and keys[other] and keys[other].keys() < keys[name].keys()
+        ]
+        base = max(bases, key=lambda other: len(keys[other]), default=None)
+        own = [
+            item
+            for item in mode.options().option_items()
+            if base is None or item[0] not in keys[base]
+        ]
+        extra = f" Options: those of {base} and" if base else " Options:" if own else " No options."
+        lines += _comment(f"{name}: {mode.summary}.{extra}", lead="  ")
+        for key, doc, value in own:
+            lines += _comment(f"{_yaml_lines(key, value)[0]} — {doc}", lead="      ")
+    return lines
+
+
+def config_to_yaml(config: Mapping[str, Any] | None = None) -> str:
+    """Return a configuration as commented YAML that :func:`load_config` reads back equal.
+
+    Every key is written with a comment line (its documentation), each surface
+    with all its options, and a comment block lists every surface mode with
+    its options and their defaults.
+    """
+    chosen = load_config(config)
+    lines = _comment(
+        "lesioncurv extraction configuration (`lesioncurv config`). Every key is optional: "
+        "a key left out takes the value shown here."
+    )
+    for key, doc, value in chosen.option_items():
+        lines += ["", *_comment(doc)]
+        if key == "surfaces":
+            lines.append("surfaces:")
+            for surface in chosen.surfaces:
+                lines += _surface_lines(surface)
+            lines += _mode_catalogue()
         else:
-            data = yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as error:
-        raise ConfigError(f"{where}: not valid YAML/JSON ({error})") from error
-    if data is None:
-        data = {}
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"{where}: the configuration must be a mapping of keys to values")
-    return _validate(data, where)
-
-
-def config_to_yaml(config: Mapping[str, Any]) -> str:
-    """Return a configuration as YAML text (the format :func:`load_config` reads)."""
-    return yaml.safe_dump(dict(config), sort_keys=False, default_flow_style=None)
+            lines += _yaml_lines(key, value)
+    return "\n".join(lines) + "\n"

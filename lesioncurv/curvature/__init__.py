@@ -3,6 +3,7 @@
 - :func:`curvatures` — per-vertex values of the six methods of SPEC.md.
 - :func:`face_curvatures` — the paper's per-triangle H_t, G_t, k1, k2, v_t.
 - :func:`mesh_geometry` — the shared per-face geometry (:class:`MeshGeometry`).
+- :class:`CurvatureOptions` — the configuration's normal and weighting options.
 - :mod:`lesioncurv.curvature.derived` — kappa_G, shape index, curvedness.
 """
 
@@ -14,10 +15,12 @@ from lesioncurv.curvature.derived import (
 )
 from lesioncurv.curvature.geometry import MeshGeometry, mesh_geometry, validate_mesh
 from lesioncurv.curvature.methods import METHODS, WEIGHTINGS, curvatures, face_curvatures
+from lesioncurv.curvature.options import CurvatureOptions
 
 __all__ = [
     "METHODS",
     "WEIGHTINGS",
+    "CurvatureOptions",
     "MeshGeometry",
     "curvatures",
     "curvedness",

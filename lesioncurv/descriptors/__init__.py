@@ -33,6 +33,7 @@ from lesioncurv.descriptors.integrals import (
     intrinsic_curvature_index,
     mean_curvature_integral,
 )
+from lesioncurv.descriptors.options import DescriptorOptions, engine_methods
 from lesioncurv.descriptors.per_lesion import (
     DEFAULT_METHODS,
     DEFAULT_SPECTRUM_BINS,
@@ -80,6 +81,7 @@ __all__ = [
     "SHAPE_INDEX_CLASSES",
     "Column",
     "CurvatureMethod",
+    "DescriptorOptions",
     "Quantity",
     "ShapeFeature",
     "SpectrumBins",
@@ -92,6 +94,7 @@ __all__ = [
     "curvature_descriptor_names",
     "curvature_descriptors",
     "describe_curvature_columns",
+    "engine_methods",
     "euler_characteristic",
     "folding_index",
     "gaussian_curvature_integral",

@@ -3,20 +3,26 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
 
 from lesioncurv.errors import LabelError
+from lesioncurv.options import Options
 from lesioncurv.read import Mask, read_mask
 from lesioncurv.read.io import MaskSource
 from lesioncurv.surface.canonical import canonicalise, crop_affine
 from lesioncurv.surface.conditioning import collapse_short_edges
-from lesioncurv.surface.modes import DEFAULT_SURFACE_MODE, SURFACE_MODES, run_mode
+from lesioncurv.surface.modes import DEFAULT_SURFACE_MODE, mode_options, run_mode
 from lesioncurv.surface.topology import check_closed_manifold, signed_volume
 from lesioncurv.surface.types import Surface
 
-__all__ = ["surface_from_mask"]
+__all__ = ["COMPONENT_RULES", "surface_from_mask"]
+
+#: How a label becomes lesions: "merge" one surface per label, "split" one per
+#: connected component.
+COMPONENT_RULES = ("merge", "split")
 
 _CONNECTIVITY_NEIGHBOURS = {1: 6, 2: 18, 3: 26}
 # Above this largest label value, find the labels by sorting instead of by
@@ -153,7 +159,7 @@ def surface_from_mask(
     components: str = "merge",
     mode: str = DEFAULT_SURFACE_MODE,
     connectivity: int = 2,
-    options: Mapping[str, float] | None = None,
+    options: Options | Mapping[str, Any] | None = None,
     min_edge_fraction: float = 0.0,
     validate: bool = True,
 ) -> list[Surface]:
@@ -180,8 +186,10 @@ def surface_from_mask(
         voxels that share an edge are joined by a tube; with 1 they are meshed
         as separate sheets. No closed manifold can join voxels that share only a
         corner, so with 3 such voxels are one component but separate sheets.
-    options : mapping, optional
-        Mode parameters in physical units (see :data:`SURFACE_MODES`).
+    options : the mode's options class (e.g. SdfGaussOptions), mapping or None
+        Mode parameters in physical units; a mapping is validated into the
+        mode's options class (see :data:`SURFACE_MODES`), missing keys take
+        their defaults.
     min_edge_fraction : float
         Mesh conditioning: collapse edges shorter than this fraction of the
         smallest voxel spacing (0 = off), keeping the closed manifold (see
@@ -203,6 +211,8 @@ def surface_from_mask(
         ``label`` is absent, or the mask has no nonzero voxel.
     ValueError
         Unknown ``mode``, ``components`` or ``connectivity``.
+    ConfigError
+        An option the mode does not have, or a bad option value.
 
     Notes
     -----
@@ -212,12 +222,12 @@ def surface_from_mask(
     identical mesh. Each lesion is meshed on its own bounding box (plus the
     margin the mode needs), never the whole volume.
     """
-    if components not in ("merge", "split"):
-        raise ValueError(f"components must be 'merge' or 'split', got {components!r}")
+    if components not in COMPONENT_RULES:
+        raise ValueError(f"components must be one of {COMPONENT_RULES}, got {components!r}")
     if connectivity not in _CONNECTIVITY_NEIGHBOURS:
         raise ValueError(f"connectivity must be 1, 2 or 3, got {connectivity!r}")
-    if mode not in SURFACE_MODES:
-        raise ValueError(f"unknown surface mode {mode!r}; choose one of {sorted(SURFACE_MODES)}")
+    # Checked once, before any mask is read or lesion meshed.
+    chosen = mode_options(mode, options)
     mask_object: Mask = read_mask(mask)
     source = mask_object.source
     if label is not None:
@@ -243,7 +253,7 @@ def surface_from_mask(
                 piece_region,
                 region_affine,
                 connectivity=connectivity,
-                options=options,
+                options=chosen,
             )
             world = vertices @ region_affine[:3, :3].T + region_affine[:3, 3]
             if min_edge_fraction > 0:

@@ -29,12 +29,16 @@ from scipy import ndimage
 from scipy.interpolate import CubicSpline
 
 __all__ = [
+    "INTERPOLATION_ORDERS",
     "distance_to_background",
     "fine_factors",
     "signed_distance",
     "smoothed_fine_field",
     "upsample",
 ]
+
+#: Slice interpolation orders :func:`upsample` implements: 1 linear, 3 not-a-knot cubic spline.
+INTERPOLATION_ORDERS = (1, 3)
 
 # scipy.ndimage.gaussian_filter's default kernel half-width, in sigmas.
 _GAUSSIAN_TRUNCATE = 4.0
@@ -189,7 +193,7 @@ def _interpolation_matrix(n: int, factor: int, order: int) -> np.ndarray:
         # gives its matrix exactly.
         matrix = CubicSpline(np.arange(n, dtype=np.float64), np.eye(n), axis=0)(fine)
     else:
-        raise ValueError(f"interpolation order must be 1 or 3, got {order}")
+        raise ValueError(f"interpolation order must be one of {INTERPOLATION_ORDERS}, got {order}")
     matrix.setflags(write=False)
     return matrix
 

@@ -3,19 +3,28 @@
 Every mode returns a closed, outward-oriented 2-manifold in the index frame of
 the lesion's cropped region; :func:`lesioncurv.surface.surface_from_mask` maps
 it to world coordinates. Parameters are physical (mm), never tuned to a case.
+
+Each mode declares its options as a typed class (:class:`SdfGaussOptions`, ...):
+defaults, bounds and a one-line doc per option. :data:`SURFACE_MODES` describes
+the modes (name, summary, options class); :func:`mode_options` validates a
+mapping into a mode's options.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
 from scipy import ndimage
 
+from lesioncurv.errors import ConfigError
+from lesioncurv.options import AUTO, Options, choice, integer, number
 from lesioncurv.surface.conditioning import clear_level_in_place
 from lesioncurv.surface.levelset import (
+    INTERPOLATION_ORDERS,
     distance_to_background,
     fine_factors,
     signed_distance,
@@ -27,31 +36,48 @@ from lesioncurv.surface.remesh import FieldSampler, relax_onto_level_set
 from lesioncurv.surface.smoothing import taubin_smooth
 from lesioncurv.surface.topology import signed_volume
 
-__all__ = ["DEFAULT_SURFACE_MODE", "SURFACE_MODES", "SurfaceMode", "run_mode"]
+__all__ = [
+    "DEFAULT_SURFACE_MODE",
+    "SURFACE_MODES",
+    "LevelSetOptions",
+    "RawOptions",
+    "SdfGaussDetailOptions",
+    "SdfGaussOptions",
+    "SdfGaussSpiculesOptions",
+    "SdfOptions",
+    "SurfaceMode",
+    "TaubinOptions",
+    "mode_options",
+    "run_mode",
+]
 
 MeshResult = tuple[np.ndarray, np.ndarray, dict[str, object]]
 
 
 @dataclass(frozen=True)
 class SurfaceMode:
-    """A named way of meshing a lesion, with its default parameters (physical units)."""
+    """A named way of meshing a lesion: one-line summary and its typed options class."""
 
     name: str
     summary: str
-    build: Callable[..., MeshResult]
-    defaults: Mapping[str, float] = field(default_factory=dict)
+    options: type[Options]
+
+    @property
+    def defaults(self) -> dict[str, Any]:
+        """Return the mode's default options as plain values."""
+        return self.options().to_mapping()
 
 
-def _raw(region: np.ndarray, spacing: np.ndarray, *, connectivity: int, **_: float) -> MeshResult:
+def _raw(region: np.ndarray, spacing: np.ndarray, *, connectivity: int) -> MeshResult:
     """Return the level-0.5 marching-cubes mesh of the binary region (the paper's setting)."""
     padded = np.pad(region, 1)
     vertices, faces = binary_surface(padded, join_edge_neighbours=connectivity >= 2)
     return vertices - 1.0, faces, {}
 
 
-def _auto(value: float, fallback: float) -> float:
-    """Return ``value``, or ``fallback`` when it is 0 (the "derive it from the spacing" marker)."""
-    return float(value) if value > 0 else float(fallback)
+def _auto(value: float | str, fallback: float) -> float:
+    """Return ``value``, or ``fallback`` when it is ``"auto"`` (derive it from the spacing)."""
+    return float(fallback) if value == AUTO else float(value)
 
 
 # A smoothed field that keeps less than this fraction of the voxel volume has
@@ -128,11 +154,11 @@ def _level_set_mesh(
     region: np.ndarray,
     spacing: np.ndarray,
     *,
-    fine_spacing_mm: float,
+    fine_spacing_mm: float | str,
     spread_mm: float,
     interpolation_order: int,
     node_clearance: float,
-    relax_iterations: float,
+    relax_iterations: int,
     shape_field: Callable[[_LesionFields], np.ndarray],
 ) -> MeshResult:
     """Return the zero-set mesh of a field built from the region's signed distance on a finer grid.
@@ -185,13 +211,16 @@ def _sdf(
     region: np.ndarray,
     spacing: np.ndarray,
     *,
-    fine_spacing_mm: float,
-    interpolation_order: float,
+    connectivity: int,
+    fine_spacing_mm: float | str,
+    interpolation_order: int,
     node_clearance: float,
-    relax_iterations: float,
-    **_: float,
+    relax_iterations: int,
 ) -> MeshResult:
-    """Signed distance interpolated between slices (shape-based interpolation), no smoothing."""
+    """Signed distance interpolated between slices (shape-based interpolation), no smoothing.
+
+    ``connectivity`` is not used: a level set's topology is the field's.
+    """
     return _level_set_mesh(
         region,
         spacing,
@@ -208,18 +237,21 @@ def _sdf_gauss(
     region: np.ndarray,
     spacing: np.ndarray,
     *,
-    sigma_mm: float,
+    connectivity: int,
+    sigma_mm: float | str,
     shrinkage_correction: float,
-    fine_spacing_mm: float,
+    fine_spacing_mm: float | str,
     detail_margin: float = 0.0,
     thin_width_mm: float = 0.0,
-    min_length_mm: float = 0.0,
-    interpolation_order: float,
+    min_length_mm: float | str = AUTO,
+    interpolation_order: int,
     node_clearance: float,
-    relax_iterations: float,
-    **_: float,
+    relax_iterations: int,
 ) -> MeshResult:
-    """Signed distance on the fine grid smoothed by an isotropic Gaussian of ``sigma_mm``."""
+    """Signed distance on the fine grid smoothed by an isotropic Gaussian of ``sigma_mm``.
+
+    ``connectivity`` is not used (see :func:`_sdf`).
+    """
     # Never smooth over more than half the lesion's equivalent radius.
     equivalent_radius = (3.0 * np.count_nonzero(region) * np.prod(spacing) / (4.0 * np.pi)) ** (
         1 / 3
@@ -235,7 +267,7 @@ def _sdf_gauss(
             order=fields.order,
             widths=[sigma / s for s in fields.fine_spacing],
             fine_spacing=fields.fine_spacing,
-            laplacian_weight=max(float(shrinkage_correction), 0.0) * 0.5 * sigma**2,
+            laplacian_weight=float(shrinkage_correction) * 0.5 * sigma**2,
         )
         if detail_margin > 0:
             smoothed = _keep_detail(
@@ -409,8 +441,7 @@ def _taubin(
     spacing: np.ndarray,
     *,
     connectivity: int,
-    smoothing_mm: float,
-    **_: float,
+    smoothing_mm: float | str,
 ) -> MeshResult:
     """Raw mesh smoothed by Taubin λ|μ steps, each vertex kept within half a voxel of its start."""
     vertices, faces, _info = _raw(region, spacing, connectivity=connectivity)
@@ -422,64 +453,163 @@ def _taubin(
     return smoothed / spacing, faces, {"smoothing_mm": float(length)}
 
 
-_LEVEL_SET_DEFAULTS = {
-    "fine_spacing_mm": 0.0,
-    "interpolation_order": 3.0,
-    "node_clearance": 0.001,
-    "relax_iterations": 10.0,
+@dataclass(frozen=True)
+class RawOptions(Options):
+    """The ``raw`` mode has no options."""
+
+
+@dataclass(frozen=True)
+class LevelSetOptions(Options):
+    """Options of every level-set mode: the fine grid, its interpolation and the mesh clean-up."""
+
+    fine_spacing_mm: float | str = number(
+        AUTO,
+        "node spacing of the fine grid in mm, ≥ 0.05 (the grid holds (extent / spacing)³ nodes); "
+        "auto: the smallest voxel spacing",
+        minimum=0.05,
+        maximum=20.0,
+        auto=True,
+    )
+    interpolation_order: int = choice(
+        3,
+        INTERPOLATION_ORDERS,
+        "slice interpolation of the signed distance: 3 not-a-knot cubic spline, 1 linear",
+    )
+    node_clearance: float = number(
+        0.001,
+        "grid values within this fraction of the fine spacing of the zero level are pushed off "
+        "it (no sliver triangles), in [0, 0.1]; 0: off",
+        minimum=0.0,
+        maximum=0.1,
+    )
+    relax_iterations: int = integer(
+        10,
+        "tangential relaxation sweeps that even out the triangles on the zero set, 0-100; 0: off",
+        minimum=0,
+        maximum=100,
+    )
+
+
+@dataclass(frozen=True)
+class SdfOptions(LevelSetOptions):
+    """Options of the ``sdf`` mode (those of every level-set mode)."""
+
+
+@dataclass(frozen=True)
+class SdfGaussOptions(LevelSetOptions):
+    """Options of the ``sdf_gauss`` mode: the level-set ones and the Gaussian."""
+
+    sigma_mm: float | str = number(
+        3.0,
+        "Gaussian σ in mm, in (0, 50], never more than half the lesion's equivalent radius; "
+        "auto: half the largest voxel spacing",
+        above=0.0,
+        maximum=50.0,
+        auto=True,
+    )
+    shrinkage_correction: float = number(
+        1.0,
+        "multiple of the first-order shrinkage σ²/2·Δφ added back, in [0, 2] (1: a sphere keeps "
+        "its radius; 0: none)",
+        minimum=0.0,
+        maximum=2.0,
+    )
+
+
+@dataclass(frozen=True)
+class SdfGaussDetailOptions(SdfGaussOptions):
+    """Options of the ``sdf_gauss_detail`` mode: those of ``sdf_gauss`` and the detail margin."""
+
+    detail_margin: float = number(
+        1.25,
+        "erosion of the unsmoothed distance in voxel half-extents along the normal, in (0, 10]: "
+        "spicules wider than it are kept",
+        above=0.0,
+        maximum=10.0,
+    )
+
+
+@dataclass(frozen=True)
+class SdfGaussSpiculesOptions(SdfGaussOptions):
+    """Options of the ``sdf_gauss_spicules`` mode: those of ``sdf_gauss`` and the spicule test."""
+
+    thin_width_mm: float = number(
+        3.0,
+        "protrusions narrower than this (mm, in (0, 20]) are spicule candidates",
+        above=0.0,
+        maximum=20.0,
+    )
+    min_length_mm: float | str = number(
+        AUTO,
+        "a candidate counts as a spicule when it reaches this far (mm, in (0, 100]) beyond the "
+        "body; auto: max(2 mm, 1.5 × largest spacing)",
+        above=0.0,
+        maximum=100.0,
+        auto=True,
+    )
+
+
+@dataclass(frozen=True)
+class TaubinOptions(Options):
+    """Options of the ``taubin`` mode."""
+
+    smoothing_mm: float | str = number(
+        AUTO,
+        "smoothing length in mm, in (0, 20] (λ|μ pairs grow as its square); auto: the largest "
+        "voxel spacing",
+        above=0.0,
+        maximum=20.0,
+        auto=True,
+    )
+
+
+def _mode(name: str, summary: str, options: type[Options]) -> SurfaceMode:
+    return SurfaceMode(name=name, summary=summary, options=options)
+
+
+#: The surface modes by name: summary and options class of each.
+SURFACE_MODES: dict[str, SurfaceMode] = {
+    mode.name: mode
+    for mode in (
+        _mode("raw", "marching cubes at 0.5 of the binary mask (the paper's setting)", RawOptions),
+        _mode(
+            "sdf",
+            "signed distance (anisotropic EDT) interpolated between slices onto a fine grid",
+            SdfOptions,
+        ),
+        _mode(
+            "sdf_gauss",
+            "fine-grid signed distance smoothed by a Gaussian of sigma_mm",
+            SdfGaussOptions,
+        ),
+        _mode(
+            "sdf_gauss_detail",
+            "sdf_gauss united with the unsmoothed signed distance eroded by detail_margin "
+            "half-voxels: a smooth body that keeps spicules",
+            SdfGaussDetailOptions,
+        ),
+        _mode(
+            "sdf_gauss_spicules",
+            "sdf_gauss united with the unsmoothed distance of thin protrusions "
+            "(top-hat narrower than thin_width_mm, longer than min_length_mm)",
+            SdfGaussSpiculesOptions,
+        ),
+        _mode(
+            "taubin",
+            "raw mesh smoothed by Taubin lambda|mu steps over smoothing_mm, vertices kept "
+            "within half a voxel",
+            TaubinOptions,
+        ),
+    )
 }
 
-SURFACE_MODES: dict[str, SurfaceMode] = {
-    "raw": SurfaceMode(
-        name="raw",
-        summary="marching cubes at 0.5 of the binary mask (the paper's setting)",
-        build=_raw,
-    ),
-    "sdf": SurfaceMode(
-        name="sdf",
-        summary="signed distance (anisotropic EDT) interpolated between slices onto a fine grid",
-        build=_sdf,
-        defaults=dict(_LEVEL_SET_DEFAULTS),
-    ),
-    "sdf_gauss": SurfaceMode(
-        name="sdf_gauss",
-        summary="fine-grid signed distance smoothed by a Gaussian of sigma_mm "
-        "(0 = half the largest voxel spacing)",
-        build=_sdf_gauss,
-        defaults={"sigma_mm": 3.0, "shrinkage_correction": 1.0, **_LEVEL_SET_DEFAULTS},
-    ),
-    "sdf_gauss_detail": SurfaceMode(
-        name="sdf_gauss_detail",
-        summary="sdf_gauss united with the unsmoothed signed distance eroded by detail_margin "
-        "half-voxels: a smooth body that keeps spicules",
-        build=_sdf_gauss,
-        defaults={
-            "sigma_mm": 3.0,
-            "shrinkage_correction": 1.0,
-            "detail_margin": 1.25,
-            **_LEVEL_SET_DEFAULTS,
-        },
-    ),
-    "sdf_gauss_spicules": SurfaceMode(
-        name="sdf_gauss_spicules",
-        summary="sdf_gauss united with the unsmoothed distance of thin protrusions "
-        "(top-hat narrower than thin_width_mm, longer than min_length_mm)",
-        build=_sdf_gauss,
-        defaults={
-            "sigma_mm": 3.0,
-            "shrinkage_correction": 1.0,
-            "thin_width_mm": 3.0,
-            "min_length_mm": 0.0,
-            **_LEVEL_SET_DEFAULTS,
-        },
-    ),
-    "taubin": SurfaceMode(
-        name="taubin",
-        summary="raw mesh smoothed by Taubin lambda|mu steps over smoothing_mm "
-        "(0 = largest spacing), vertices kept within half a voxel",
-        build=_taubin,
-        defaults={"smoothing_mm": 0.0},
-    ),
+_BUILDERS: dict[str, Callable[..., MeshResult]] = {
+    "raw": _raw,
+    "sdf": _sdf,
+    "sdf_gauss": _sdf_gauss,
+    "sdf_gauss_detail": _sdf_gauss,
+    "sdf_gauss_spicules": _sdf_gauss,
+    "taubin": _taubin,
 }
 
 #: The mode used when none is asked for, chosen on the anisotropic-phantom
@@ -489,30 +619,60 @@ SURFACE_MODES: dict[str, SurfaceMode] = {
 DEFAULT_SURFACE_MODE = "sdf_gauss_detail"
 
 
+def mode_options(
+    mode: str,
+    options: Options | Mapping[str, Any] | None = None,
+    *,
+    where: str | None = None,
+    path: str = "",
+) -> Options:
+    """Return the validated options of a surface mode (its defaults for None).
+
+    Parameters
+    ----------
+    mode : str
+        A key of :data:`SURFACE_MODES`.
+    options : the mode's options class, mapping or None
+        A mapping is validated into the mode's options class (missing keys
+        take their defaults).
+    where, path : str
+        Source and dotted key of ``options``, named in errors (default
+        ``<MODE options>`` and "").
+
+    Raises
+    ------
+    ValueError
+        Unknown ``mode``.
+    ConfigError
+        An option the mode does not have, a bad value, or the options object
+        of another mode.
+    """
+    spec = SURFACE_MODES.get(mode)
+    if spec is None:
+        raise ValueError(f"unknown surface mode {mode!r}; choose one of {sorted(SURFACE_MODES)}")
+    where = f"<{mode} options>" if where is None else where
+    if isinstance(options, Options) and not isinstance(options, spec.options):
+        raise ConfigError(
+            f"{where}: mode {mode!r} takes {spec.options.__name__}, not {type(options).__name__}"
+        )
+    return spec.options.from_mapping(options, where=where, path=path)
+
+
 def run_mode(
     mode: str,
     region: np.ndarray,
     region_affine: np.ndarray,
     *,
     connectivity: int,
-    options: Mapping[str, float] | None = None,
+    options: Options | Mapping[str, Any] | None = None,
 ) -> MeshResult:
     """Return ``(vertices, faces, info)`` of a lesion meshed with ``mode`` (indices of ``region``).
 
-    Raises
-    ------
-    ValueError
-        Unknown mode or option names.
+    ``options`` is validated by :func:`mode_options`; ``info["mode_options"]``
+    holds the options used, as plain values.
     """
-    spec = SURFACE_MODES[mode]
-    parameters = dict(spec.defaults)
-    unknown = set(options or {}) - set(parameters)
-    if unknown:
-        raise ValueError(
-            f"surface mode {mode!r} has no option(s) {sorted(unknown)}; "
-            f"it takes {sorted(parameters) or 'none'}"
-        )
-    parameters.update(options or {})
+    parameters = mode_options(mode, options).to_mapping()
     spacing = np.linalg.norm(region_affine[:3, :3], axis=0)
-    vertices, faces, info = spec.build(region, spacing, connectivity=connectivity, **parameters)
+    build = _BUILDERS[mode]
+    vertices, faces, info = build(region, spacing, connectivity=connectivity, **parameters)
     return vertices, faces, {"mode_options": parameters, **info}
