@@ -224,6 +224,9 @@ def _parser() -> argparse.ArgumentParser:
     report.add_argument("--label", type=_positive_int, default=None)
     report.add_argument("--config", help="YAML or JSON configuration")
     report.add_argument("--columns", nargs="+", default=None, help="descriptors to plot (cohort)")
+    from lesioncurv.datasets import register_commands
+
+    register_commands(commands, _COMMANDS)  # data-set adapters: `lesioncurv lidc ...`
     return parser
 
 
