@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from lesioncurv.curvature import curvatures
+from lesioncurv.descriptors import DescriptorOptions, engine_methods
 from lesioncurv.read import Mask
 from lesioncurv.surface import Surface, surface_from_mask
 
@@ -96,12 +97,8 @@ class LesionResult:
 
 def curvature_methods(config: Mapping[str, Any]) -> list[str]:
     """Return the :func:`~lesioncurv.curvatures` methods a configuration's descriptors need."""
-    wanted = set(config["methods"])
-    if wanted - {"triangular"}:
-        wanted.add("vertex")  # the reference mean methods pair their H with G_vertex
-    if config["directions"]:
-        wanted.add("direction")
-    return sorted(wanted)
+    descriptors = {key: config[key] for key in DescriptorOptions.option_keys()}
+    return engine_methods(DescriptorOptions.from_mapping(descriptors))
 
 
 def configured_surfaces(

@@ -238,7 +238,14 @@ class ResultsFile:
             "format": _SIDECAR_FORMAT,
             "lesioncurv_version": version,
             "columns": header,
-            "config": json.loads(json.dumps(config, sort_keys=True, default=repr)),
+            # load_config gives a Mapping, not a dict: json would write its repr.
+            "config": json.loads(
+                json.dumps(
+                    dict(config) if isinstance(config, Mapping) else config,
+                    sort_keys=True,
+                    default=repr,
+                )
+            ),
         }
         try:
             results._lock_sidecar()

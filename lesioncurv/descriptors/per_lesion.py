@@ -256,34 +256,6 @@ class _Options:
     prefix: str
 
 
-def _as_bins(quantity: str, bins: object) -> SpectrumBins:
-    if isinstance(bins, SpectrumBins):
-        result = bins
-    elif isinstance(bins, Mapping):
-        unknown = set(bins) - {"absolute", "normalised"}
-        if unknown:
-            raise ConfigError(
-                f"spectrum_bins[{quantity!r}]: unknown keys {sorted(unknown)}; "
-                "expected 'absolute' and/or 'normalised'"
-            )
-        try:
-            result = SpectrumBins(
-                absolute=tuple(bins.get("absolute", ())),
-                normalised=tuple(bins.get("normalised", ())),
-            )
-        except (TypeError, ValueError) as error:
-            raise ConfigError(f"spectrum_bins[{quantity!r}]: {error}") from error
-    else:
-        raise ConfigError(
-            f"spectrum_bins[{quantity!r}] must be SpectrumBins or a mapping, got {bins!r}"
-        )
-    if QUANTITIES[quantity].size_power == 0 and result.normalised:
-        raise ConfigError(
-            f"spectrum_bins[{quantity!r}]: {quantity} is dimensionless; give only 'absolute' edges"
-        )
-    return result
-
-
 def _options(
     *,
     methods: Sequence[str],
@@ -294,40 +266,28 @@ def _options(
     alignment_angle_degrees: float,
     prefix: str,
 ) -> _Options:
-    if isinstance(methods, str):
-        raise ConfigError(f"methods must be a sequence of names, got the string {methods!r}")
-    chosen = tuple(methods)
-    unknown = [m for m in chosen if m not in METHODS]
-    if unknown:
-        raise ConfigError(f"unknown curvature methods {unknown}; known: {list(METHODS)}")
-    if len(set(chosen)) != len(chosen):
-        raise ConfigError(f"methods are repeated: {list(chosen)}")
-    try:
-        levels = tuple(float(q) for q in percentiles)
-        labels = [percentile_label(q) for q in levels]
-    except (TypeError, ValueError) as error:
-        raise ConfigError(f"percentiles: {error}") from error
-    if len(set(labels)) != len(labels):
-        raise ConfigError(f"percentiles are repeated: {list(levels)}")
-    unknown_q = [q for q in spectrum_bins if q not in QUANTITIES]
-    if unknown_q:
-        raise ConfigError(
-            f"spectrum_bins: unknown quantities {unknown_q}; known: {list(QUANTITIES)}"
-        )
-    bins = {q: _as_bins(q, spectrum_bins[q]) for q in QUANTITIES if q in spectrum_bins}
-    if not (np.isfinite(flat_tolerance) and flat_tolerance >= 0.0):
-        raise ConfigError(f"flat_tolerance must be a non-negative number, got {flat_tolerance!r}")
-    if not 0.0 <= alignment_angle_degrees <= 90.0:
-        raise ConfigError(
-            f"alignment_angle_degrees must lie in [0, 90], got {alignment_angle_degrees!r}"
-        )
+    # The rules live in DescriptorOptions, shared with the configuration file
+    # (imported here: that module reads this one's METHODS and QUANTITIES).
+    from lesioncurv.descriptors.options import DescriptorOptions
+
+    checked = DescriptorOptions.from_mapping(
+        {
+            "methods": methods,
+            "percentiles": percentiles,
+            "spectrum": spectrum_bins,
+            "flat_tolerance": flat_tolerance,
+            "directions": directions,
+            "alignment_angle_degrees": alignment_angle_degrees,
+        },
+        where="<descriptor options>",
+    )
     return _Options(
-        methods=chosen,
-        percentiles=levels,
-        spectrum_bins=bins,
-        flat_tolerance=float(flat_tolerance),
-        directions=bool(directions),
-        alignment_angle_degrees=float(alignment_angle_degrees),
+        methods=checked.methods,
+        percentiles=checked.percentiles,
+        spectrum_bins=dict(checked.spectrum),
+        flat_tolerance=checked.flat_tolerance,
+        directions=checked.directions,
+        alignment_angle_degrees=checked.alignment_angle_degrees,
         prefix=str(prefix),
     )
 
