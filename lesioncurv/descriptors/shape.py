@@ -39,8 +39,8 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from lesioncurv import mesh
 from lesioncurv.descriptors.columns import Column
-from lesioncurv.errors import MeshError
 
 if TYPE_CHECKING:
     from lesioncurv.surface.types import Surface
@@ -66,38 +66,26 @@ def shape_feature_names(*, prefix: str = "") -> list[str]:
 
 
 def _check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces)
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise MeshError(f"<array>: vertices must have shape (n, 3), got {v.shape}")
-    if f.size == 0:
-        f = f.reshape(0, 3)
-    if f.ndim != 2 or f.shape[1] != 3:
-        raise MeshError(f"<array>: faces must have shape (m, 3), got {f.shape}")
-    if not np.issubdtype(f.dtype, np.integer):
-        raise MeshError(f"<array>: faces must hold integer indices, got dtype {f.dtype}")
-    if f.size and (f.min() < 0 or f.max() >= v.shape[0]):
-        raise MeshError(f"<array>: face indices must lie in [0, {v.shape[0]}), got out-of-range")
-    if not np.all(np.isfinite(v)):
-        raise MeshError("<array>: vertices hold NaN or infinite coordinates")
-    return v, f.astype(np.int64, copy=False)
+    """Return the checked arrays (:func:`lesioncurv.mesh.validate_mesh`; an empty mesh passes,
+    its features are NaN, and the edges are not checked: the surfaces' are at meshing)."""
+    return mesh.validate_mesh(vertices, faces, allow_empty=True, topology=False)
 
 
 def mesh_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Return the signed volume ``Σ a·(b × c)/6`` enclosed by a triangle mesh, in mm³.
 
     Positive for faces counter-clockwise seen from outside; 0 for an empty mesh.
+    The tetrahedra have their apex at the world origin, as IBSI writes the sum
+    (:func:`lesioncurv.mesh.signed_volume`).
     """
     v, f = _check_mesh(vertices, faces)
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    return float(np.sum(np.einsum("ij,ij->i", a, np.cross(b, c))) / 6.0)
+    return mesh.signed_volume(v, f, origin=np.zeros(3))
 
 
 def mesh_surface_area(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Return the area ``Σ |ab × ac|/2`` of a triangle mesh, in mm²."""
     v, f = _check_mesh(vertices, faces)
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    return float(np.sum(np.linalg.norm(np.cross(b - a, c - a), axis=1)) / 2.0)
+    return mesh.surface_area(v, f)
 
 
 def euler_characteristic(vertices: np.ndarray, faces: np.ndarray) -> int:
@@ -105,16 +93,11 @@ def euler_characteristic(vertices: np.ndarray, faces: np.ndarray) -> int:
 
     ``V`` counts the vertices used by some face (unreferenced vertices are not
     part of the surface), ``E`` the distinct undirected edges, ``F`` the faces.
-    A closed genus-g surface has ``χ = 2 − 2g``; several shells add up.
+    A closed genus-g surface has ``χ = 2 − 2g``; several shells add up
+    (:func:`lesioncurv.mesh.euler_characteristic`).
     """
     _, f = _check_mesh(vertices, faces)
-    if f.shape[0] == 0:
-        return 0
-    edges = np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    # One int64 key per undirected edge: 1-D unique is much faster than unique(axis=0).
-    n_edges = np.unique(edges[:, 0] * np.int64(int(f.max()) + 1) + edges[:, 1]).size
-    n_vertices = np.unique(f).size
-    return int(n_vertices - n_edges + f.shape[0])
+    return mesh.euler_characteristic(f)
 
 
 def _hull_or_none(points: np.ndarray) -> ConvexHull | None:

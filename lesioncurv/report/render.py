@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from lesioncurv.mesh import face_normals, surface_area
+
 __all__ = ["VIEWS", "cluster_decimate", "draw_mesh", "face_values", "view_direction"]
 
 #: Default viewpoints ``(title, elevation, azimuth)`` in degrees.
@@ -44,13 +46,6 @@ def face_values(faces: np.ndarray, vertex_values: np.ndarray) -> np.ndarray:
         return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 
 
-def _face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    tri = vertices[faces]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    return n / np.where(length > 0, length, 1.0)
-
-
 def cluster_decimate(
     vertices: np.ndarray, faces: np.ndarray, values: np.ndarray, *, max_faces: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -64,10 +59,8 @@ def cluster_decimate(
     """
     if len(faces) <= max_faces:
         return vertices, faces, values
-    tri = vertices[faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     # A cell of side s holds about two faces of area s²/2 each on a flat sheet.
-    cell = float(np.sqrt(area.sum() / max_faces))
+    cell = float(np.sqrt(surface_area(vertices, faces) / max_faces))
     origin = vertices.min(axis=0)
     for _ in range(8):
         keys = np.floor((vertices - origin) / cell).astype(np.int64)
@@ -134,7 +127,7 @@ def draw_mesh(
     # Decimate before culling so the budget covers both halves of the surface.
     vertices, faces, values = cluster_decimate(vertices, faces, values, max_faces=2 * max_faces)
     eye = view_direction(elevation=elevation, azimuth=azimuth)
-    normals = _face_normals(vertices, faces)
+    normals = face_normals(vertices, faces)
     facing = normals @ eye
     front = facing > 0.0
     faces, normals, facing = faces[front], normals[front], facing[front]

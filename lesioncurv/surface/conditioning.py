@@ -22,7 +22,8 @@ from numba import njit
 from scipy import ndimage
 from scipy.sparse.csgraph import connected_components
 
-from lesioncurv.surface.topology import edge_face_counts, face_areas, fans_per_vertex
+from lesioncurv.mesh import edge_face_counts, euler_characteristic, face_areas, face_cross
+from lesioncurv.surface.topology import fans_per_vertex
 
 __all__ = ["area_spread", "clear_level", "clear_level_in_place", "collapse_short_edges"]
 
@@ -69,11 +70,6 @@ def area_spread(vertices: np.ndarray, faces: np.ndarray) -> dict[str, float]:
     }
 
 
-def _euler_characteristic(n_vertices: int, faces: np.ndarray) -> int:
-    edges, _, _ = edge_face_counts(faces)
-    return n_vertices - len(edges) + len(faces)
-
-
 def _defect_vertices(
     vertices: np.ndarray, faces: np.ndarray, old_normals: np.ndarray
 ) -> np.ndarray:
@@ -82,8 +78,7 @@ def _defect_vertices(
     edges, counts, directed = edge_face_counts(faces)
     defect = np.zeros(n, dtype=bool)
     defect[edges[(counts != 2) | (directed != 1)].reshape(-1)] = True
-    a = vertices[faces[:, 0]]
-    normals = np.cross(vertices[faces[:, 1]] - a, vertices[faces[:, 2]] - a)
+    normals = face_cross(vertices, faces)
     defect[faces[np.einsum("ij,ij->i", normals, old_normals) <= 0].reshape(-1)] = True
     # Pinched vertices (two fans), and vertices whose every face vanished (a
     # whole tiny sheet collapsed to a point).
@@ -108,7 +103,8 @@ def collapse_short_edges(
     """
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
-    euler = _euler_characteristic(len(vertices), faces)
+    # χ of the used vertices: an unused one would be a defect, so no collapse is accepted then
+    euler = euler_characteristic(faces)
     for _ in range(int(rounds)):
         edges, _, _ = edge_face_counts(faces)
         lengths = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
@@ -117,8 +113,7 @@ def collapse_short_edges(
             break
         n = len(vertices)
         blocked = np.zeros(n, dtype=bool)
-        a = vertices[faces[:, 0]]
-        old_normals = np.cross(vertices[faces[:, 1]] - a, vertices[faces[:, 2]] - a)
+        old_normals = face_cross(vertices, faces)
         accepted = None
         for _attempt in range(20):
             keep = short[~(blocked[short[:, 0]] | blocked[short[:, 1]])]
@@ -152,7 +147,7 @@ def collapse_short_edges(
             new_faces = new_faces[alive]
             problem = _defect_vertices(centre, new_faces, old_normals[alive])
             if not np.any(problem):
-                if _euler_characteristic(n_clusters, new_faces) == euler:
+                if euler_characteristic(new_faces) == euler:
                     accepted = (centre, new_faces)
                 break
             # Block the clusters at the defects and their face neighbours.

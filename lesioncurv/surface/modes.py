@@ -23,6 +23,7 @@ from scipy import ndimage
 from lesioncurv.errors import ConfigError
 from lesioncurv.options import AUTO, Options, choice, integer, number
 from lesioncurv.surface.conditioning import clear_level_in_place
+from lesioncurv.surface.gradient import node_gradient
 from lesioncurv.surface.levelset import (
     INTERPOLATION_ORDERS,
     distance_to_background,
@@ -381,24 +382,6 @@ def _keep_detail(
 
 
 @njit(cache=True, error_model="numpy")
-def _gradient_component(field: np.ndarray, i: int, j: int, k: int, axis: int, step: float) -> float:
-    """Return ``np.gradient(field, step, axis=axis)`` at node (i, j, k) (edge order 1)."""
-    n = field.shape[axis]
-    index = (i, j, k)[axis]
-    lo = index - 1 if index > 0 else 0
-    hi = index + 1 if index < n - 1 else n - 1
-    if axis == 0:
-        difference = field[hi, j, k] - field[lo, j, k]
-    elif axis == 1:
-        difference = field[i, hi, k] - field[i, lo, k]
-    else:
-        difference = field[i, j, hi] - field[i, j, lo]
-    if 0 < index < n - 1:
-        return difference / (2.0 * step)
-    return difference / step
-
-
-@njit(cache=True, error_model="numpy")
 def _detail_union(
     smoothed: np.ndarray,
     unsmoothed: np.ndarray,
@@ -420,9 +403,9 @@ def _detail_union(
     for i in range(nx):
         for j in range(ny):
             for k in range(nz):
-                g0 = _gradient_component(unsmoothed, i, j, k, 0, fine_spacing[0])
-                g1 = _gradient_component(unsmoothed, i, j, k, 1, fine_spacing[1])
-                g2 = _gradient_component(unsmoothed, i, j, k, 2, fine_spacing[2])
+                g0, g1, g2 = node_gradient(
+                    unsmoothed, i, j, k, fine_spacing[0], fine_spacing[1], fine_spacing[2]
+                )
                 norm = max(np.sqrt(g0 * g0 + g1 * g1 + g2 * g2), 1e-12)
                 half_extent = 0.5 * (
                     abs(g0 / norm) * spacing[0]

@@ -14,29 +14,14 @@ the median area. Connectivity is untouched, so the closed 2-manifold is kept.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sparse
 from numba import njit
 from scipy import ndimage
-from scipy.sparse.csgraph import connected_components
 
-from lesioncurv.surface.smoothing import (
-    face_normals,
-    revert_folds_with_normals,
-    umbrella_operator,
-)
-from lesioncurv.surface.topology import face_volumes
+from lesioncurv.mesh import components, face_cross, face_volumes
+from lesioncurv.surface.gradient import interior_gradient, node_gradient
+from lesioncurv.surface.smoothing import revert_folds_with_normals, umbrella_operator
 
 __all__ = ["FieldSampler", "relax_onto_level_set"]
-
-
-@njit(cache=True, error_model="numpy")
-def _difference_nodes(index: int, n: int) -> tuple[int, int, float]:
-    """Return ``(lo, hi, divisor)`` of ``np.gradient`` (edge order 1) at ``index`` of ``n``."""
-    if index == 0:
-        return 0, 1, 1.0
-    if index == n - 1:
-        return n - 2, n - 1, 1.0
-    return index - 1, index + 1, 2.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -65,6 +50,7 @@ def _sample_point(
     g0 = 0.0
     g1 = 0.0
     g2 = 0.0
+    # the cell and the nodes its differences use are inside: no border clamps
     interior = 1 <= bx and bx + 2 < nx and 1 <= by and by + 2 < ny and 1 <= bz and bz + 2 < nz
     for di in range(2):
         i = bx + di
@@ -77,17 +63,12 @@ def _sample_point(
                 weight = wxy * (fz if dk else 1.0 - fz)
                 value += weight * field[i, j, k]
                 if interior:
-                    # Central differences; x / 2.0 is exact, like np.gradient's.
-                    g0 += weight * ((field[i + 1, j, k] - field[i - 1, j, k]) / 2.0)
-                    g1 += weight * ((field[i, j + 1, k] - field[i, j - 1, k]) / 2.0)
-                    g2 += weight * ((field[i, j, k + 1] - field[i, j, k - 1]) / 2.0)
+                    d0, d1, d2 = interior_gradient(field, i, j, k, 1.0, 1.0, 1.0)
                 else:
-                    xlo, xhi, xdiv = _difference_nodes(i, nx)
-                    ylo, yhi, ydiv = _difference_nodes(j, ny)
-                    zlo, zhi, zdiv = _difference_nodes(k, nz)
-                    g0 += weight * ((field[xhi, j, k] - field[xlo, j, k]) / xdiv)
-                    g1 += weight * ((field[i, yhi, k] - field[i, ylo, k]) / ydiv)
-                    g2 += weight * ((field[i, j, zhi] - field[i, j, zlo]) / zdiv)
+                    d0, d1, d2 = node_gradient(field, i, j, k, 1.0, 1.0, 1.0)
+                g0 += weight * d0
+                g1 += weight * d1
+                g2 += weight * d2
     return value, g0, g1, g2
 
 
@@ -256,7 +237,7 @@ def relax_onto_level_set(
     umbrella = umbrella_operator(faces, len(vertices))
     world = np.ascontiguousarray(vertices * metric)
     start = world.copy()
-    reference = face_normals(world, faces)
+    reference = face_cross(world, faces)
     normals = reference
     limit = max_shift * float(metric.min())
     bound = float(metric.min())
@@ -281,7 +262,7 @@ def relax_onto_level_set(
         world, normals = revert_folds_with_normals(
             world, proposed, faces, reference, previous_normals=normals
         )
-    return _revert_changed_shells(start, world, faces, umbrella) / metric
+    return _revert_changed_shells(start, world, faces) / metric
 
 
 def _tangential_targets_from_gradient(
@@ -303,17 +284,13 @@ def _tangential_targets_from_gradient(
     return (world + move) / metric
 
 
-def _revert_changed_shells(
-    start: np.ndarray, relaxed: np.ndarray, faces: np.ndarray, adjacency: sparse.spmatrix
-) -> np.ndarray:
+def _revert_changed_shells(start: np.ndarray, relaxed: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Return ``relaxed`` with each sheet whose volume changed by >10% put back to ``start``.
 
     A sheet smaller than the grid (a blob of a few triangles) has no
     meaningful field normal, and relaxing it can turn it inside out.
-    ``adjacency`` is any matrix whose nonzeros are the mesh edges (the
-    umbrella operator).
     """
-    count, sheet = connected_components(adjacency, directed=False)
+    count, sheet = components(faces, len(start))
     face_sheet = sheet[faces[:, 0]]
 
     def volumes(points: np.ndarray) -> np.ndarray:

@@ -6,6 +6,8 @@ import numpy as np
 import scipy.sparse as sparse
 from numba import njit
 
+from lesioncurv.mesh import face_cross, sort_corners
+
 __all__ = [
     "face_normals",
     "revert_folds",
@@ -21,42 +23,39 @@ _TAUBIN_MU = -0.53
 
 
 @njit(cache=True)
-def _neighbour_lists(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+def _neighbour_lists(
+    start: np.ndarray, ahead: np.ndarray, behind: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Return CSR ``(indptr, indices)`` of each vertex's distinct neighbours, sorted.
 
-    A counting sort of the faces' six directed vertex pairs, then a sort and
+    From the corners sorted by vertex (:func:`lesioncurv.mesh.sort_corners`):
+    each row gathers its corners' two other vertices, then a sort and
     de-duplication of every (short) row: no global sort of all the edges.
     """
-    counts = np.zeros(n_vertices + 1, dtype=np.int64)
-    for f in range(faces.shape[0]):
-        for corner in range(3):
-            counts[faces[f, corner] + 1] += 2
-    for v in range(n_vertices):
-        counts[v + 1] += counts[v]
-    filled = counts[:-1].copy()
-    neighbours = np.empty(counts[-1], dtype=np.int64)
-    for f in range(faces.shape[0]):
-        for corner in range(3):
-            v = faces[f, corner]
-            neighbours[filled[v]] = faces[f, (corner + 1) % 3]
-            neighbours[filled[v] + 1] = faces[f, (corner + 2) % 3]
-            filled[v] += 2
+    n_vertices = start.shape[0] - 1
     indptr = np.zeros(n_vertices + 1, dtype=np.int64)
-    indices = np.empty(counts[-1], dtype=np.int64)
+    indices = np.empty(2 * ahead.shape[0], dtype=np.int64)
     size = 0
     for v in range(n_vertices):
-        first, stop = counts[v], counts[v + 1]
+        # the row is gathered where its output goes (everything after ``size`` is free)
+        first = size
+        for slot in range(start[v], start[v + 1]):
+            indices[size] = ahead[slot]
+            indices[size + 1] = behind[slot]
+            size += 2
+        stop = size
         # Insertion sort in place: rows hold a dozen entries.
         for position in range(first + 1, stop):
-            value = neighbours[position]
+            value = indices[position]
             other = position - 1
-            while other >= first and neighbours[other] > value:
-                neighbours[other + 1] = neighbours[other]
+            while other >= first and indices[other] > value:
+                indices[other + 1] = indices[other]
                 other -= 1
-            neighbours[other + 1] = value
+            indices[other + 1] = value
+        size = first
         for position in range(first, stop):
-            if position == first or neighbours[position] != neighbours[position - 1]:
-                indices[size] = neighbours[position]
+            if position == first or indices[position] != indices[position - 1]:
+                indices[size] = indices[position]
                 size += 1
         indptr[v + 1] = size
     return indptr, indices[:size]
@@ -64,8 +63,7 @@ def _neighbour_lists(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np
 
 def umbrella_operator(faces: np.ndarray, n_vertices: int) -> sparse.csr_matrix:
     """Return the row-normalised vertex adjacency matrix (mean of the 1-ring neighbours)."""
-    faces = np.ascontiguousarray(faces, dtype=np.int64)
-    indptr, indices = _neighbour_lists(faces, int(n_vertices))
+    indptr, indices = _neighbour_lists(*sort_corners(faces, n_vertices))
     # Each edge counts once however many faces hold it.
     degree = np.diff(indptr)
     data = np.repeat(1.0 / np.maximum(degree, 1.0), degree)
@@ -73,31 +71,11 @@ def umbrella_operator(faces: np.ndarray, n_vertices: int) -> sparse.csr_matrix:
 
 
 @njit(cache=True, error_model="numpy")
-def _face_normals_kernel(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Return ``(b - a) × (c - a)`` of every face (the operations of ``np.cross``)."""
-    normals = np.empty((faces.shape[0], 3))
-    for f in range(faces.shape[0]):
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        u0 = points[b, 0] - points[a, 0]
-        u1 = points[b, 1] - points[a, 1]
-        u2 = points[b, 2] - points[a, 2]
-        v0 = points[c, 0] - points[a, 0]
-        v1 = points[c, 1] - points[a, 1]
-        v2 = points[c, 2] - points[a, 2]
-        normals[f, 0] = u1 * v2 - u2 * v1
-        normals[f, 1] = u2 * v0 - u0 * v2
-        normals[f, 2] = u0 * v1 - u1 * v0
-    return normals
-
-
-@njit(cache=True, error_model="numpy")
-def _folded_faces(
-    points: np.ndarray, faces: np.ndarray, before: np.ndarray, reference: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Return ``(normals, folded)`` of the faces at ``points`` (see :func:`revert_folds`)."""
-    normals = _face_normals_kernel(points, faces)
-    folded = np.empty(faces.shape[0], dtype=np.bool_)
-    for f in range(faces.shape[0]):
+def _folded_faces(normals: np.ndarray, before: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Return which faces fold, given their cross products now and before (see
+    :func:`revert_folds`)."""
+    folded = np.empty(normals.shape[0], dtype=np.bool_)
+    for f in range(normals.shape[0]):
         n0, n1, n2 = normals[f, 0], normals[f, 1], normals[f, 2]
         b0, b1, b2 = before[f, 0], before[f, 1], before[f, 2]
         area_before = np.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
@@ -106,15 +84,12 @@ def _folded_faces(
             or n0 * reference[f, 0] + n1 * reference[f, 1] + n2 * reference[f, 2] <= 0.0
             or np.sqrt(n0 * n0 + n1 * n1 + n2 * n2) < 1e-3 * area_before
         )
-    return normals, folded
+    return folded
 
 
-def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Return the (unnormalised) normal ``(b - a) × (c - a)`` of every face, shape (m, 3)."""
-    return _face_normals_kernel(
-        np.ascontiguousarray(vertices, dtype=np.float64),
-        np.ascontiguousarray(faces, dtype=np.int64),
-    )
+#: The (unnormalised) normal ``(b - a) × (c - a)`` of every face: the old name of
+#: :func:`lesioncurv.mesh.face_cross`.
+face_normals = face_cross
 
 
 def revert_folds(
@@ -138,7 +113,7 @@ def revert_folds(
         proposed,
         faces,
         reference_normals,
-        previous_normals=face_normals(previous, faces),
+        previous_normals=face_cross(previous, faces),
         attempts=attempts,
     )
     return positions
@@ -162,7 +137,8 @@ def revert_folds_with_normals(
     reference_normals = np.ascontiguousarray(reference_normals, dtype=np.float64)
     positions = np.array(proposed, dtype=np.float64, copy=True)
     for _ in range(int(attempts)):
-        normals, folded = _folded_faces(positions, faces, previous_normals, reference_normals)
+        normals = face_cross(positions, faces)
+        folded = _folded_faces(normals, previous_normals, reference_normals)
         if not np.any(folded):
             return positions, normals
         moved_back = np.zeros(len(positions), dtype=bool)
@@ -192,7 +168,7 @@ def taubin_smooth(
     pairs = int(np.ceil((smoothing_mm / mean_edge) ** 2)) if mean_edge > 0 else 0
     umbrella = umbrella_operator(faces, len(vertices))
     positions = np.array(vertices, dtype=np.float64, copy=True)
-    reference = face_normals(positions, faces)
+    reference = face_cross(positions, faces)
     normals = reference
     for _ in range(pairs):
         proposed = positions + _TAUBIN_LAMBDA * (umbrella @ positions - positions)

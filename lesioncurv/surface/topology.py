@@ -1,4 +1,8 @@
-"""Mesh measurements and topology checks: volume, area, closedness, manifoldness."""
+"""Topology checks of surface meshes: closedness, manifoldness, fans per vertex.
+
+The measurements (volume, area, edge counts) come from :mod:`lesioncurv.mesh`
+and are re-exported here under their old names.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,14 @@ import numpy as np
 import scipy.sparse as sparse
 from numba import njit
 from scipy.sparse.csgraph import connected_components
+
+from lesioncurv.mesh import (
+    edge_face_counts,
+    face_areas,
+    face_volumes,
+    signed_volume,
+    surface_area,
+)
 
 __all__ = [
     "ManifoldReport",
@@ -20,70 +32,6 @@ __all__ = [
     "signed_volume",
     "surface_area",
 ]
-
-
-@njit(cache=True, error_model="numpy")
-def _triple_products(points: np.ndarray, faces: np.ndarray, centre: np.ndarray) -> np.ndarray:
-    """Return ``a · (b × c)`` of every face, corners taken relative to ``centre``."""
-    products = np.empty(faces.shape[0])
-    x, y, z = centre[0], centre[1], centre[2]
-    for f in range(faces.shape[0]):
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        a0, a1, a2 = points[a, 0] - x, points[a, 1] - y, points[a, 2] - z
-        b0, b1, b2 = points[b, 0] - x, points[b, 1] - y, points[b, 2] - z
-        c0, c1, c2 = points[c, 0] - x, points[c, 1] - y, points[c, 2] - z
-        products[f] = a0 * (b1 * c2 - b2 * c1) + a1 * (b2 * c0 - b0 * c2) + a2 * (b0 * c1 - b1 * c0)
-    return products
-
-
-def face_volumes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Return each face's signed volume (tetrahedron with the vertex centroid), shape (m,)."""
-    points = np.ascontiguousarray(vertices, dtype=np.float64)
-    # Centre on the centroid so large world offsets do not cost digits.
-    centre = points.mean(axis=0) if len(points) else np.zeros(3)
-    faces = np.ascontiguousarray(faces, dtype=np.int64)
-    return _triple_products(points, faces, centre) / 6.0
-
-
-def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
-    """Return the signed volume enclosed by a triangle mesh (positive when faces point outward)."""
-    return float(face_volumes(vertices, faces).sum())
-
-
-def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Return the area of every triangle, shape (m,)."""
-    a = vertices[faces[:, 0]]
-    return 0.5 * np.linalg.norm(
-        np.cross(vertices[faces[:, 1]] - a, vertices[faces[:, 2]] - a), axis=1
-    )
-
-
-def surface_area(vertices: np.ndarray, faces: np.ndarray) -> float:
-    """Return the total area of a triangle mesh."""
-    return float(face_areas(vertices, faces).sum())
-
-
-def edge_face_counts(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return ``(edges, undirected_counts, directed_counts)`` of a face array.
-
-    ``edges`` (e, 2) are the sorted unique undirected edges, ``undirected_counts``
-    how many faces hold each, ``directed_counts`` how many faces traverse the
-    edge in its ``(low, high)`` direction. A closed, consistently oriented
-    manifold has every undirected count 2 and every directed count 1.
-    """
-    faces = np.asarray(faces, dtype=np.int64)
-    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    low_high = np.sort(directed, axis=1)
-    forward = (directed[:, 0] == low_high[:, 0]).astype(np.int64)
-    # One int64 key per edge, ordered like (low, high) lexicographically: a 1-D
-    # unique is many times faster than np.unique(..., axis=0).
-    stride = int(faces.max()) + 1 if faces.size else 1
-    keys, inverse, counts = np.unique(
-        low_high[:, 0] * stride + low_high[:, 1], return_inverse=True, return_counts=True
-    )
-    edges = np.stack([keys // stride, keys % stride], axis=1)
-    directed_counts = np.bincount(inverse.reshape(-1), weights=forward, minlength=len(edges))
-    return edges, counts, directed_counts.astype(np.int64)
 
 
 @njit(cache=True)

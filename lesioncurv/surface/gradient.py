@@ -1,0 +1,64 @@
+"""The gradient of a 3-D grid at one node, as :func:`numpy.gradient` computes it.
+
+One home for the formulas every kernel that needs a field's gradient node by
+node uses — the detail-keeping union of the level-set mode
+(:mod:`lesioncurv.surface.modes`) and the trilinear sampler of the relaxation
+(:mod:`lesioncurv.surface.remesh`) — instead of ``np.gradient``'s three
+gradient volumes. The helpers take the three spacings at once, so each is
+compiled once (not once per literal axis), and are inlined into their callers.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+__all__ = ["interior_gradient", "node_gradient"]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def interior_gradient(field, i, j, k, step0, step1, step2):  # pragma: no cover - compiled
+    """Return :func:`node_gradient` at a node known to be inside (``0 < i < nx − 1``, ...).
+
+    Central differences ``(f[i+1] − f[i−1])/(2·step)`` without the border
+    clamps, for callers that check a whole cell of nodes at once (the clamps
+    per node cost the trilinear sampler a quarter of its time).
+    """
+    return (
+        (field[i + 1, j, k] - field[i - 1, j, k]) / (2.0 * step0),
+        (field[i, j + 1, k] - field[i, j - 1, k]) / (2.0 * step1),
+        (field[i, j, k + 1] - field[i, j, k - 1]) / (2.0 * step2),
+    )
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _border_difference(field, i, j, k, axis, index, n, step):  # pragma: no cover - compiled
+    """One component at any node: central inside, one-sided on the border."""
+    lo = index - 1 if index > 0 else 0
+    hi = index + 1 if index < n - 1 else n - 1
+    if axis == 0:
+        difference = field[hi, j, k] - field[lo, j, k]
+    elif axis == 1:
+        difference = field[i, hi, k] - field[i, lo, k]
+    else:
+        difference = field[i, j, hi] - field[i, j, lo]
+    if 0 < index < n - 1:
+        return difference / (2.0 * step)
+    return difference / step
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def node_gradient(field, i, j, k, step0, step1, step2):  # pragma: no cover - compiled
+    """Return ``np.gradient(field, step0, step1, step2)`` at node (i, j, k) as three floats.
+
+    ``edge_order=1``: central differences ``(f[i+1] − f[i−1])/(2·step)`` inside,
+    one-sided ``(f[i+1] − f[i])/step`` and ``(f[i] − f[i−1])/step`` on the
+    border, with numpy's roundings (the same bits).
+    """
+    nx, ny, nz = field.shape
+    if 0 < i < nx - 1 and 0 < j < ny - 1 and 0 < k < nz - 1:
+        return interior_gradient(field, i, j, k, step0, step1, step2)
+    return (
+        _border_difference(field, i, j, k, 0, i, nx, step0),
+        _border_difference(field, i, j, k, 1, j, ny, step1),
+        _border_difference(field, i, j, k, 2, k, nz, step2),
+    )
