@@ -87,7 +87,9 @@ def test_torus_principal_directions() -> None:
     centroid = v[f].mean(axis=1)
     fa = meshes.torus_curvature(centroid)
     face_angle = np.degrees(
-        np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", fc["direction"], fa["direction"])), 0, 1))
+        np.arccos(
+            np.clip(np.abs(np.einsum("ij,ij->i", fc["principal_direction"], fa["direction"])), 0, 1)
+        )
     )
     assert face_angle.mean() < 5.0
 
@@ -172,12 +174,12 @@ def test_triangular_mean_equals_literal_eq5() -> None:
     literal = np.einsum("ij,ij->i", np.cross(nb - na, c - a) + np.cross(b - a, nc - na), nt) / (
         4 * area
     )
-    np.testing.assert_allclose(fc["H"], literal, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(fc["H_triangular"], literal, rtol=1e-10, atol=1e-12)
     # Eq. 3 / 4 literally (arctan of the ratio, with the branch for a negative denominator)
     num = np.einsum("ij,ij->i", na, np.cross(nb, nc))
     den = 1 + (na * nb).sum(1) + (nb * nc).sum(1) + (nc * na).sum(1)
     omega = 2 * np.arctan(num / den) + np.where(den < 0, 2 * np.pi * np.sign(num), 0.0)
-    np.testing.assert_allclose(fc["G"], omega / area, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(fc["G_triangular"], omega / area, rtol=1e-10, atol=1e-12)
 
     # Eq. 21 literally: SPEC's m_a, m_b and D_t
     def proj(x: np.ndarray) -> np.ndarray:
@@ -195,8 +197,10 @@ def test_triangular_mean_equals_literal_eq5() -> None:
     evals, evecs = np.linalg.eigh(S)
     pick = np.argmax(np.abs(evals), axis=1)
     vt = evecs[np.arange(len(f)), :, pick]
-    np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", vt, fc["direction"])), 1.0, atol=1e-8)
-    np.testing.assert_allclose(0.5 * np.trace(S, axis1=1, axis2=2), fc["H"], atol=1e-10)
+    np.testing.assert_allclose(
+        np.abs(np.einsum("ij,ij->i", vt, fc["principal_direction"])), 1.0, atol=1e-8
+    )
+    np.testing.assert_allclose(0.5 * np.trace(S, axis1=1, axis2=2), fc["H_triangular"], atol=1e-10)
 
 
 def test_normal_rules_follow_spec() -> None:
@@ -275,4 +279,4 @@ def test_lattice_egg_crate_fully_damped(kind: str, height: float) -> None:
     )
     assert np.abs(c["H_laplace_beltrami"][inner]).min() > 0.05
     interior_faces = inner[f].all(axis=1)
-    assert np.abs(fc["H"][interior_faces]).max() < 1e-12
+    assert np.abs(fc["H_triangular"][interior_faces]).max() < 1e-12

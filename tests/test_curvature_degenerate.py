@@ -8,6 +8,7 @@ import pytest
 import lesioncurv
 from lesioncurv.curvature import curvatures, face_curvatures
 from lesioncurv.errors import MeshError
+from lesioncurv.mesh import edge_face_counts
 from phantoms import meshes
 
 PER_VERTEX = (
@@ -114,24 +115,53 @@ def test_zero_area_face_in_closed_mesh() -> None:
     _finite_where_faces(c, np.ones(len(v2), dtype=bool))
     assert abs(np.sum(c["G_vertex"] * c["vertex_area"]) - 4 * np.pi) < 1e-9
     fc = face_curvatures(v2, f2)
-    assert np.isnan(fc["H"][-1]) and fc["area"][-1] < 1e-15
-    assert np.isfinite(fc["H"][:-1]).all()
+    assert np.isnan(fc["H_triangular"][-1]) and fc["area"][-1] < 1e-15
+    assert np.isfinite(fc["H_triangular"][:-1]).all()
     far = np.linalg.norm(v2 - v2[m], axis=1) > 0.6
     np.testing.assert_allclose(c["H_triangular"][far], 1.0, atol=0.03)
 
 
-def test_faces_with_repeated_indices_and_coincident_vertices() -> None:
+def test_coincident_vertices_give_degenerate_faces() -> None:
     v, f = meshes.icosphere(2)
     v2 = np.concatenate([v, v[:1], v[:1]])  # two exact duplicates of vertex 0
     n = len(v)
-    f2 = np.concatenate([f, [[0, 0, 1], [n, n + 1, 0], [2, 3, 2]]])
+    f2 = np.concatenate([f, [[n, n + 1, 0]]])  # distinct indices, zero area
     c = curvatures(v2, f2)
     _finite_where_faces(c, np.arange(len(v2)) < n)
     for key in ("H_triangular", "H_laplace_beltrami", "H_concentrated", "H_barycentric"):
-        assert np.isnan(c[key][n:]).all()  # only degenerate faces there: documented NaN
+        assert np.isnan(c[key][n:]).all()  # only a degenerate face there: documented NaN
+    assert c["boundary"][[0, n, n + 1]].all() and c["boundary"].sum() == 3
     fc = face_curvatures(v2, f2)
-    assert np.isnan(fc["G"][-3:]).all()
-    assert np.isfinite(fc["G"][:-3]).all()
+    assert np.isnan(fc["G_triangular"][-1])
+    assert np.isfinite(fc["G_triangular"][:-1]).all()
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        ([[0, 0, 1]], "1 face.s. repeat a vertex index .first: face 320"),
+        ("copy", "repeat the three vertices of another face"),
+        ("fin", "1 edge.s. are in more than two faces"),
+        ("flip", "not consistently oriented"),
+    ],
+)
+def test_unsound_meshes_raise(extra: object, message: str) -> None:
+    v, f = meshes.icosphere(2)
+    if extra == "copy":
+        f2 = np.concatenate([f, f[7:8]])
+    elif extra == "fin":  # a third face on edge (i, j)
+        i, j, _ = f[0]
+        v = np.concatenate([v, [1.5 * (v[i] + v[j]) / 2]])
+        f2 = np.concatenate([f, [[i, j, len(v) - 1]]])
+    elif extra == "flip":
+        f2 = f.copy()
+        f2[0] = f2[0, ::-1]
+    else:
+        f2 = np.concatenate([f, extra])
+    with pytest.raises(MeshError, match=message):
+        curvatures(v, f2)
+    with pytest.raises(MeshError, match=message):
+        face_curvatures(v, f2)
 
 
 def test_seam_of_duplicated_vertices_acts_as_boundary() -> None:
@@ -160,32 +190,35 @@ def test_seam_of_duplicated_vertices_acts_as_boundary() -> None:
     assert set(changed) <= set(np.unique(f[around]))
 
 
-def test_non_manifold_edge_and_vertex() -> None:
+def test_non_manifold_vertex() -> None:
     v, f = meshes.icosphere(2)
-    i, j, _ = f[0]
-    fin_tip = 1.5 * (v[i] + v[j]) / 2
-    v2 = np.concatenate([v, [fin_tip], v + np.array([3.0, 0.0, 0.0])])
+    v2 = np.concatenate([v, v + np.array([3.0, 0.0, 0.0])])
     n = len(v)
-    second = f + n + 1
-    # a fin on edge (i, j): three faces share it; and a second sphere touching the
-    # first through a shared vertex (non-manifold vertex)
-    second = np.where(second == n + 1, 5, second)
-    f2 = np.concatenate([f, [[i, j, n]], second])
+    # a second sphere touching the first through a shared vertex (non-manifold vertex)
+    second = f + n
+    second = np.where(second == n, 5, second)
+    f2 = np.concatenate([f, second])
     c = curvatures(v2, f2)
     used = np.zeros(len(v2), dtype=bool)
     used[f2.ravel()] = True
     _finite_where_faces(c, used)
-    assert np.isnan(c["H_triangular"][n + 1])  # the replaced vertex is unreferenced
-    far = np.linalg.norm(v2[:n] - v2[i], axis=1) > 0.8
-    np.testing.assert_allclose(c["H_concentrated"][:n][far & (np.arange(n) != 5)], 1.0, atol=0.03)
+    assert np.isnan(c["H_triangular"][n])  # the replaced vertex is unreferenced
+    assert not c["boundary"].any()
+    far = np.linalg.norm(v2[:n] - v2[5], axis=1) > 0.8
+    np.testing.assert_allclose(c["H_concentrated"][:n][far], 1.0, atol=0.03)
 
 
-def test_inconsistently_oriented_face_stays_finite() -> None:
-    v, f = meshes.icosphere(2)
-    f2 = f.copy()
-    f2[0] = f2[0, ::-1]
-    c = curvatures(v, f2)
-    _finite_where_faces(c, np.ones(len(v), dtype=bool))
+def test_open_meshes_are_finite_and_flag_their_boundary() -> None:
+    for v, f in (meshes.spherical_cap(3), meshes.plane("square")):
+        c = curvatures(v, f)
+        _finite_where_faces(c, np.ones(len(v), dtype=bool))
+        edges, counts, _ = edge_face_counts(f)
+        rim = np.zeros(len(v), dtype=bool)
+        rim[edges[counts == 1].ravel()] = True
+        np.testing.assert_array_equal(c["boundary"], rim)
+        assert (c["projected_angle_sum"][rim] < 2 * np.pi - 1e-6).all()
+        fc = face_curvatures(v, f)
+        assert all(np.isfinite(value).all() for value in fc.values())
 
 
 def test_single_triangle_and_tiny_meshes() -> None:
@@ -195,9 +228,11 @@ def test_single_triangle_and_tiny_meshes() -> None:
         assert np.isfinite(c[key]).all(), key
     np.testing.assert_allclose(c["H_triangular"], 0.0, atol=1e-15)
     np.testing.assert_allclose(c["normal"], [[0, 0, 1]] * 3)
-    c = curvatures(v, [[0, 1, 1]])  # only a degenerate face
+    collinear = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    c = curvatures(collinear, [[0, 1, 2]])  # only a degenerate face
     assert np.isnan(c["H_triangular"]).all()
     np.testing.assert_array_equal(c["vertex_area"], 0.0)
+    assert c["boundary"].all()
 
 
 def test_no_nan_on_tiny_triangles() -> None:

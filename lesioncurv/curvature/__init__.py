@@ -14,13 +14,22 @@ from lesioncurv.curvature.derived import (
     shape_index,
 )
 from lesioncurv.curvature.geometry import MeshGeometry, mesh_geometry, validate_mesh
-from lesioncurv.curvature.methods import METHODS, WEIGHTINGS, curvatures, face_curvatures
+from lesioncurv.curvature.methods import (
+    FACE_CURVATURE_ALIASES,
+    METHODS,
+    WEIGHTINGS,
+    FaceCurvatures,
+    curvatures,
+    face_curvatures,
+)
 from lesioncurv.curvature.options import CurvatureOptions
 
 __all__ = [
+    "FACE_CURVATURE_ALIASES",
     "METHODS",
     "WEIGHTINGS",
     "CurvatureOptions",
+    "FaceCurvatures",
     "MeshGeometry",
     "curvatures",
     "curvedness",

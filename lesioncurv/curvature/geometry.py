@@ -30,7 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from lesioncurv.curvature import _kernels as _k
-from lesioncurv.errors import MeshError
+from lesioncurv.mesh import check_edges, validate_mesh
 
 __all__ = [
     "DEGENERATE_TOLERANCE",
@@ -263,6 +263,9 @@ class MeshGeometry:
     """(n,) mixed Voronoi area ``A'_p`` (Meyer et al. 2003)."""
     has_face: np.ndarray
     """(n,) bool, True where the vertex belongs to at least one non-degenerate face."""
+    boundary: np.ndarray
+    """(n,) bool, True at the vertices of a boundary edge (an edge of one face; see
+    :func:`lesioncurv.mesh.check_edges`)."""
     normal_rule: str
     """The vertex normal rule used."""
     normal_iterations: int
@@ -330,51 +333,6 @@ class MeshGeometry:
         return self.faces.reshape(-1)
 
 
-def validate_mesh(vertices: object, faces: object) -> tuple[np.ndarray, np.ndarray]:
-    """Return ``(vertices, faces)`` as float64 (n, 3) and intp (m, 3) arrays, or raise.
-
-    Raises
-    ------
-    MeshError
-        If the shapes are not (n, 3) and (m, 3), the mesh is empty, the
-        vertices are not real numbers or not finite, the faces are not
-        integers, or a face index is outside ``[0, n)``.
-    """
-    try:
-        v = np.asarray(vertices)
-        f = np.asarray(faces)
-    except Exception as exc:  # ragged lists and the like
-        raise MeshError(f"<array>: cannot read the mesh as arrays: {exc}") from exc
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise MeshError(f"<array>: vertices must have shape (n, 3), got {v.shape}")
-    if f.ndim != 2 or f.shape[1] != 3:
-        raise MeshError(f"<array>: faces must have shape (m, 3), got {f.shape}")
-    if v.shape[0] == 0:
-        raise MeshError("<array>: the mesh has no vertices")
-    if f.shape[0] == 0:
-        raise MeshError("<array>: the mesh has no faces")
-    if v.dtype == np.bool_ or not (
-        np.issubdtype(v.dtype, np.floating) or np.issubdtype(v.dtype, np.integer)
-    ):
-        raise MeshError(f"<array>: vertices must be real numbers, got dtype {v.dtype}")
-    if not (np.issubdtype(f.dtype, np.integer)) or f.dtype == np.bool_:
-        raise MeshError(f"<array>: faces must be integer vertex indices, got dtype {f.dtype}")
-    v = np.ascontiguousarray(v, dtype=np.float64)
-    if not np.isfinite(v).all():
-        bad = int(np.flatnonzero(~np.isfinite(v).all(axis=1))[0])
-        raise MeshError(f"<array>: vertex {bad} has a non-finite coordinate {v[bad].tolist()}")
-    lo = f.min()
-    hi = f.max()
-    if lo < 0 or hi >= v.shape[0]:
-        bad_face = int(np.flatnonzero(((f < 0) | (f >= v.shape[0])).any(axis=1))[0])
-        raise MeshError(
-            f"<array>: face {bad_face} = {f[bad_face].tolist()} has a vertex index outside "
-            f"[0, {v.shape[0]})"
-        )
-    f = np.ascontiguousarray(f, dtype=np.intp)
-    return v, f
-
-
 def scatter_to_vertices(faces: np.ndarray, values: np.ndarray, n_vertices: int) -> np.ndarray:
     """Return the per-vertex sums of per-corner ``values`` (m, 3) as an (n,) array.
 
@@ -418,12 +376,15 @@ def mesh_geometry(
     Raises
     ------
     MeshError
-        On malformed input (see :func:`validate_mesh`).
+        On malformed input or an unsound mesh (see
+        :func:`lesioncurv.mesh.validate_mesh`).
     ValueError
         On an unknown normal rule or a negative ``normal_iterations``.
     """
     check_normal_options(normals, normal_iterations)
-    return _mesh_geometry(vertices, faces, normals, int(normal_iterations), None)
+    v, f = validate_mesh(vertices, faces, topology=False)
+    boundary = check_edges(f, v.shape[0])
+    return _mesh_geometry(v, f, boundary, normals, int(normal_iterations), None)
 
 
 def check_normal_options(normals: str, normal_iterations: object) -> None:
@@ -437,12 +398,17 @@ def check_normal_options(normals: str, normal_iterations: object) -> None:
 
 
 def _mesh_geometry(
-    vertices: object, faces: object, normals: str, normal_iterations: int, scratch: Workspace | None
+    v: np.ndarray,
+    f: np.ndarray,
+    boundary: np.ndarray,
+    normals: str,
+    normal_iterations: int,
+    scratch: Workspace | None,
 ) -> MeshGeometry:
-    """:func:`mesh_geometry` (options checked by the caller). With ``scratch``, the per-face
+    """:func:`mesh_geometry` of a mesh checked by the caller (arrays, edges and options;
+    ``boundary`` from :func:`lesioncurv.mesh.check_edges`). With ``scratch``, the per-face
     arrays of the result live in it (for a geometry private to one engine call); the
     per-vertex ones are always fresh (:func:`curvatures` returns some of them)."""
-    v, f = validate_mesh(vertices, faces)
     rule = {"tip": _k.RULE_ANGLE, "angle": _k.RULE_ANGLE, "area": _k.RULE_AREA, "max": _k.RULE_MAX}
     n = v.shape[0]
     m = f.shape[0]
@@ -556,6 +522,7 @@ def _mesh_geometry(
         vertex_areas=vertex_areas,
         mixed_areas=mixed,
         has_face=has_face,
+        boundary=boundary,
         normal_rule=normals,
         normal_iterations=iterations,
     )

@@ -8,6 +8,7 @@ numbers and every choice SPEC leaves open are written out in
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Collection
 
 import numpy as np
@@ -25,8 +26,17 @@ from lesioncurv.curvature.geometry import (
     split_ranges,
     workspace,
 )
+from lesioncurv.errors import MeshError
+from lesioncurv.mesh import check_edges, validate_mesh
 
-__all__ = ["METHODS", "WEIGHTINGS", "curvatures", "face_curvatures"]
+__all__ = [
+    "FACE_CURVATURE_ALIASES",
+    "METHODS",
+    "WEIGHTINGS",
+    "FaceCurvatures",
+    "curvatures",
+    "face_curvatures",
+]
 
 #: Method groups accepted by ``curvatures(..., methods=...)``.
 METHODS = ("triangular", "vertex", "laplace_beltrami", "concentrated", "barycentric", "direction")
@@ -92,14 +102,14 @@ def _run_kernel(
 
 
 def _corner_adjacency(
-    geom: MeshGeometry, scratch: Workspace
+    faces: np.ndarray, n: int, scratch: Workspace
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Return ``(start, corner, dest, source)``: the corners of vertex p are the slots
-    ``start[p]:start[p + 1]`` of ``corner`` (their indices 3t + k), ``dest`` (the far ends
-    of their outgoing half-edges) and ``source`` (the near ends of the face's half-edge
-    into p), in face order (see
+    """Return ``(start, corner, dest, source)`` of a mesh of ``n`` vertices: the corners of
+    vertex p are the slots ``start[p]:start[p + 1]`` of ``corner`` (their indices 3t + k),
+    ``dest`` (the far ends of their outgoing half-edges) and ``source`` (the near ends of
+    the face's half-edge into p), in face order (see
     :func:`lesioncurv.curvature._kernels.fill_corners`)."""
-    m, n = geom.n_faces, geom.n_vertices
+    m = faces.shape[0]
     # int32 where it fits: the adjacency is the largest memory of the vertex passes
     index_type = np.int32 if 3 * m < np.iinfo(np.int32).max else np.int64
     corner = scratch.array("corner", (3 * m,), index_type)
@@ -111,13 +121,13 @@ def _corner_adjacency(
     counts = [
         scratch.array(f"counts{i}", (n + 1,), np.int64, zero=True) for i in range(len(ranges))
     ]
-    run_split(lambda i, lo, hi: _k.count_corners(geom.faces, lo, hi, counts[i]), ranges)
+    run_split(lambda i, lo, hi: _k.count_corners(faces, lo, hi, counts[i]), ranges)
     start = np.cumsum(add_parts([c.copy() for c in counts]))
     fills = [start[:-1].copy()]
     for part in counts[:-1]:
         fills.append(fills[-1] + part[1:])
     run_split(
-        lambda i, lo, hi: _k.fill_corners(geom.faces, lo, hi, fills[i], corner, dest, source),
+        lambda i, lo, hi: _k.fill_corners(faces, lo, hi, fills[i], corner, dest, source),
         ranges,
     )
     return start, corner, dest, source
@@ -191,68 +201,151 @@ def _concentrated_mean(
 # ----------------------------------------------------------------------------- per face
 
 
+#: Old keys of :func:`face_curvatures` results and the names they have now (the
+#: names :func:`curvatures` gives the same quantities). The old keys still index a
+#: result, with a DeprecationWarning, until the next release.
+FACE_CURVATURE_ALIASES = {
+    "H": "H_triangular",
+    "G": "G_triangular",
+    "k1": "k1_triangular",
+    "k2": "k2_triangular",
+    "direction": "principal_direction",
+}
+
+
+class FaceCurvatures(dict[str, np.ndarray]):
+    """The dict :func:`face_curvatures` returns; its old keys
+    (:data:`FACE_CURVATURE_ALIASES`) still index it, with a DeprecationWarning."""
+
+    def __missing__(self, key: str) -> np.ndarray:
+        new = FACE_CURVATURE_ALIASES.get(key)
+        if new is None:
+            raise KeyError(key)
+        warnings.warn(
+            f"face_curvatures(...)[{key!r}] is deprecated, use [{new!r}] (the name "
+            "curvatures() gives the same quantity); the old key goes in the next release",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self[new]
+
+
 def face_curvatures(
     vertices: object,
     faces: object,
     *,
-    normals: str = "tip",
-    normal_iterations: int = 1,
+    normals: str | None = None,
+    normal_iterations: int | None = None,
     geometry: MeshGeometry | None = None,
-) -> dict[str, np.ndarray]:
-    """Return per-face triangular curvatures: ``H``, ``G``, ``k1``, ``k2``, ``direction``, ...
+) -> FaceCurvatures:
+    """Return per-face triangular curvatures: ``H_triangular``, ``G_triangular``, ...
 
-    The paper's per-triangle quantities (Nevalainen et al. 2017, SPEC.md
-    methods 1–2 and "Principal direction"), computed from the vertex normals
-    of the chosen rule.
+    The paper's per-triangle quantities (Nevalainen et al. 2017, methods 1–2
+    and "Principal direction" of docs/methods.md), computed from the vertex
+    normals of the chosen rule.
 
     Parameters
     ----------
     vertices : (n, 3) array_like of float
-        Vertex coordinates in mm.
+        Vertex coordinates in mm (may be None when ``geometry`` is given).
     faces : (m, 3) array_like of int
-        Vertex indices, counter-clockwise seen from outside.
-    normals : {"tip", "angle", "area", "max"}
-        Vertex normal rule (see :func:`mesh_geometry`).
-    normal_iterations : int
-        Refinements of the ``"tip"`` normal.
+        Vertex indices, counter-clockwise seen from outside (may be None when
+        ``geometry`` is given).
+    normals : {"tip", "angle", "area", "max"}, optional
+        Vertex normal rule (see :func:`mesh_geometry`); default ``"tip"``, or
+        the rule of ``geometry``.
+    normal_iterations : int, optional
+        Refinements of the ``"tip"`` normal; default 1, or those of ``geometry``.
     geometry : MeshGeometry, optional
-        A precomputed geometry of this mesh (then ``vertices``, ``faces``,
-        ``normals`` and ``normal_iterations`` are taken from it).
+        A precomputed geometry of this mesh. Arrays and options given with it
+        must agree with it.
 
     Returns
     -------
-    dict of str to ndarray
-        ``H`` (m,) triangular mean curvature H_t (Eq. 5), 1/mm;
-        ``G`` (m,) triangular Gaussian G_t = ω_t/A_t (Eqs. 3–4), 1/mm²;
-        ``k1``, ``k2`` (m,) principal curvatures from (H_t, G_t) (Eq. 20);
-        ``direction`` (m, 3) unit principal direction v_t (Eq. 21, defined up
-        to sign); ``omega`` (m,) solid angle ω_t; ``area`` (m,) A_t;
-        ``normal`` (m, 3) unit face normal n_t. Degenerate faces (zero area)
-        get NaN in every field but ``area``.
+    FaceCurvatures (a dict of str to ndarray)
+        Per-face arrays, named like the per-vertex ones of :func:`curvatures`:
+        ``H_triangular`` (m,) triangular mean curvature H_t (Eq. 5), 1/mm;
+        ``G_triangular`` (m,) triangular Gaussian G_t = ω_t/A_t (Eqs. 3–4),
+        1/mm²; ``k1_triangular``, ``k2_triangular`` (m,) principal curvatures
+        from (H_t, G_t) (Eq. 20); ``principal_direction`` (m, 3) unit principal
+        direction v_t (Eq. 21, defined up to sign); ``omega`` (m,) solid angle
+        ω_t; ``area`` (m,) A_t; ``normal`` (m, 3) unit face normal n_t.
+        Degenerate faces (zero area) get NaN in every field but ``area``. The
+        old keys ``H``, ``G``, ``k1``, ``k2`` and ``direction`` still work for
+        one release (:data:`FACE_CURVATURE_ALIASES`, with a DeprecationWarning).
+
+    Raises
+    ------
+    lesioncurv.errors.MeshError
+        On a malformed or unsound mesh (see :func:`curvatures`), or when
+        ``vertices`` or ``faces`` differ from those of ``geometry``.
+    ValueError
+        On unknown options, or options that differ from those of ``geometry``.
     """
-    geom = (
-        geometry
-        if geometry is not None
-        else mesh_geometry(vertices, faces, normals=normals, normal_iterations=normal_iterations)
-    )
+    geom = _face_geometry(vertices, faces, normals, normal_iterations, geometry)
     q = _run_kernel(geom, "paper", face_values=True)
     k1, k2 = principal_curvatures(q["H"], q["G"])
-    out = {
-        "H": q["H"],
-        "G": q["G"],
-        "k1": k1,
-        "k2": k2,
-        "direction": q["direction"],
-        "omega": geom.solid_angles.copy(),
-        "area": geom.face_areas.copy(),
-        "normal": geom.face_normals.copy(),
-    }
+    out = FaceCurvatures(
+        H_triangular=q["H"],
+        G_triangular=q["G"],
+        k1_triangular=k1,
+        k2_triangular=k2,
+        principal_direction=q["direction"],
+        omega=geom.solid_angles.copy(),
+        area=geom.face_areas.copy(),
+        normal=geom.face_normals.copy(),
+    )
     bad = geom.degenerate
     if bad.any():
         for key, value in out.items():
             if key != "area":
                 value[bad] = np.nan
     return out
+
+
+def _face_geometry(
+    vertices: object,
+    faces: object,
+    normals: str | None,
+    normal_iterations: int | None,
+    geometry: MeshGeometry | None,
+) -> MeshGeometry:
+    """Return ``geometry`` after checking that the arguments given with it agree with it,
+    or the geometry of the mesh (see :func:`face_curvatures`)."""
+    if geometry is None:
+        return mesh_geometry(
+            vertices,
+            faces,
+            normals="tip" if normals is None else normals,
+            normal_iterations=1 if normal_iterations is None else normal_iterations,
+        )
+    if normals is not None and normals != geometry.normal_rule:
+        raise ValueError(
+            f"normals={normals!r} differs from the geometry's rule {geometry.normal_rule!r}"
+        )
+    if (
+        normal_iterations is not None
+        and geometry.normal_rule == "tip"
+        and normal_iterations != geometry.normal_iterations
+    ):
+        raise ValueError(
+            f"normal_iterations={normal_iterations!r} differs from the geometry's "
+            f"{geometry.normal_iterations}"
+        )
+    for label, given, held in (
+        ("vertices", vertices, geometry.vertices),
+        ("faces", faces, geometry.faces),
+    ):
+        # the same object (the usual call) costs nothing; other arrays one comparison
+        if given is None or given is held:
+            continue
+        array = np.asarray(given)
+        if array.shape != held.shape or not np.array_equal(array, held):
+            raise MeshError(
+                f"<array>: the {label} given differ from those of the geometry "
+                "(pass the mesh the geometry was computed from, or None)"
+            )
+    return geometry
 
 
 # ----------------------------------------------------------------------------- per vertex
@@ -304,14 +397,15 @@ def curvatures(
         ``H_barycentric``, ``k1_/k2_laplace_beltrami``, ``k1_/k2_concentrated``,
         ``k1_/k2_barycentric``, ``normal`` (n, 3), ``principal_direction``
         (n, 3, unit, tangent, defined up to sign), ``vertex_area`` (A_p/3,
-        sums to the mesh area) and ``projected_angle_sum`` (φ'_p, 2π at
-        interior vertices). Vertices without a non-degenerate face get NaN
-        in every field except ``vertex_area``.
+        sums to the mesh area), ``projected_angle_sum`` (φ'_p, 2π at
+        interior vertices) and ``boundary`` (bool: on an edge of one face; open
+        meshes are computed, finite there). Vertices without a non-degenerate
+        face get NaN in every field except ``vertex_area`` and ``boundary``.
 
     Raises
     ------
     lesioncurv.errors.MeshError
-        On malformed meshes (shape, dtype, index range, non-finite coordinates).
+        On malformed or unsound meshes (:func:`lesioncurv.mesh.validate_mesh`).
     ValueError
         On unknown option values.
 
@@ -344,6 +438,19 @@ def curvatures(
         )
 
 
+def _checked_geometry(
+    vertices: object, faces: object, normals: str, normal_iterations: int, scratch: Workspace
+) -> tuple[MeshGeometry, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Return the geometry and the corner adjacency of a mesh, after checking it."""
+    v, f = validate_mesh(vertices, faces, topology=False)
+    # the corner adjacency of the vertex passes also serves the edge check (which
+    # then costs one scan of each vertex's corners, no sort of its own)
+    adjacency = _corner_adjacency(f, v.shape[0], scratch)
+    start, _, dest, source = adjacency
+    boundary = check_edges(f, v.shape[0], corners=(start, dest, source))
+    return _mesh_geometry(v, f, boundary, normals, int(normal_iterations), scratch), adjacency
+
+
 def _curvatures(
     vertices: object,
     faces: object,
@@ -354,7 +461,7 @@ def _curvatures(
     scratch: Workspace,
 ) -> dict[str, np.ndarray]:
     """:func:`curvatures` with its options checked, scratch arrays from ``scratch``."""
-    geom = _mesh_geometry(vertices, faces, normals, int(normal_iterations), scratch)
+    geom, adjacency = _checked_geometry(vertices, faces, normals, normal_iterations, scratch)
     means = [name for name in ("laplace_beltrami", "concentrated", "barycentric") if name in wanted]
     # every per-vertex scalar result is a row of one block: one large allocation
     # (huge-page advice) instead of up to 14 separate ones
@@ -373,7 +480,6 @@ def _curvatures(
         if wanted & {"triangular", "laplace_beltrami", "barycentric", "direction"}
         else {}
     )
-    adjacency = _corner_adjacency(geom, scratch) if wanted & {"direction", "concentrated"} else ()
     if "direction" in wanted:
         out["principal_direction"] = _vertex_directions(geom, q["direction"], adjacency)
     if "concentrated" in wanted:
@@ -428,4 +534,5 @@ def _curvatures(
         for key, value in out.items():
             if key != "vertex_area":
                 value[missing] = np.nan
+    out["boundary"] = geom.boundary
     return out
