@@ -165,30 +165,51 @@ def test_smoothing_beats_the_ball_measure_on_the_sphere(mode):
     assert raw_rmse > 1.0  # the terraces the smoothing modes exist for
 
 
-@pytest.mark.parametrize("spacing", [(1.0, 1.0, 1.0), (0.48, 0.48, 2.75)])
-def test_spicule_survives_spicule_modes_but_not_plain_smoothing(spacing):
+def _largest_sheet(surface):
+    from lesioncurv.mesh import components
+
+    _, piece = components(surface.faces, len(surface.vertices))
+    return piece == np.argmax(np.bincount(piece))
+
+
+def test_spicule_survives_spicule_modes_but_not_plain_smoothing():
     from lesioncurv import curvatures
 
-    mask, direction, radius = _spiculated(spacing)
+    mask, direction, radius = _spiculated((1.0, 1.0, 1.0))
 
     def tip(mode):
         (surface,) = surface_from_mask(mask, mode=mode)
         _assert_closed_outward(surface)
-        reach = surface.vertices @ direction
+        # The tip's last voxel touches the rest only at a corner: a component of
+        # its own with a sheet of its own. The spicule is judged on the body's sheet.
+        body = _largest_sheet(surface)
+        vertices = surface.vertices[body]
+        reach = vertices @ direction
         h = curvatures(surface.vertices, surface.faces, methods=["triangular"], weighting="area")
-        near_tip = np.linalg.norm(surface.vertices - surface.vertices[np.argmax(reach)], axis=1)
-        return float(reach.max()), float(np.nanmax(h["H_triangular"][near_tip < 1.5]))
+        near_tip = np.linalg.norm(vertices - vertices[np.argmax(reach)], axis=1)
+        return float(reach.max()), float(np.nanmax(h["H_triangular"][body][near_tip < 1.5]))
 
     reach_raw, _ = tip("raw")
     reach_detail, h_detail = tip("sdf_gauss_detail")
     reach_spicules, h_spicules = tip("sdf_gauss_spicules")
     reach_smooth, _ = tip("sdf_gauss")
-    assert reach_raw > radius + 4  # measured 12.8 / 13.4 mm (the tip is below a voxel wide)
-    assert reach_spicules > reach_raw - 0.5  # measured 12.8 / 13.1 mm
+    assert reach_raw > radius + 2  # measured 10.4 mm
+    assert reach_spicules > reach_raw - 0.5  # measured 10.4 mm
     assert h_spicules > 5 * 0.125  # the tip is far more curved than the 8 mm body
-    assert reach_detail > radius + 2  # measured 10.2 (1 mm) and 12.7 mm (anisotropic)
+    assert reach_detail > radius + 2  # measured 10.1 mm
     assert h_detail > 5 * 0.125
     assert reach_smooth < radius + 0.5  # sigma = 3 mm erases a 2 mm wide spicule
+
+
+@pytest.mark.parametrize("mode", ["sdf_gauss", "sdf_gauss_detail", "sdf_gauss_spicules"])
+def test_detached_voxels_keep_a_sheet_of_their_own(mode):
+    """At 2.75 mm slices the same spicule's tip is a separate component: no mode erases it."""
+    mask, direction, _ = _spiculated((0.48, 0.48, 2.75))
+    (raw,) = surface_from_mask(mask, mode="raw")
+    (surface,) = surface_from_mask(mask, mode=mode)
+    _assert_closed_outward(surface)
+    assert surface.info["components"] == 2
+    assert (surface.vertices @ direction).max() > (raw.vertices @ direction).max() - 0.5
 
 
 def test_clear_level_keeps_signs_and_clearance():

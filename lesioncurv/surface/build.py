@@ -3,18 +3,20 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from scipy import ndimage
 
-from lesioncurv.errors import LabelError
+from lesioncurv.errors import LabelError, MeshError
 from lesioncurv.options import Options
 from lesioncurv.read import Mask, read_mask
 from lesioncurv.read.io import MaskSource
 from lesioncurv.surface.canonical import canonicalise, crop_affine
+from lesioncurv.surface.component_mesh import mesh_by_component
 from lesioncurv.surface.conditioning import collapse_short_edges
-from lesioncurv.surface.modes import DEFAULT_SURFACE_MODE, mode_options, run_mode
+from lesioncurv.surface.modes import DEFAULT_SURFACE_MODE, mode_options
 from lesioncurv.surface.topology import check_closed_manifold, signed_volume
 from lesioncurv.surface.types import Surface
 
@@ -152,6 +154,57 @@ def _trim(region: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return region[tuple(slice(a, b) for a, b in zip(start, stop, strict=True))], start
 
 
+@dataclass(frozen=True)
+class _Lesion:
+    """A lesion's voxels cut to their box, where the box lies, and which lesion it is."""
+
+    region: np.ndarray
+    region_affine: np.ndarray
+    label: int
+    component: int
+    touches_border: bool
+
+
+def _lesion_surface(
+    lesion: _Lesion,
+    *,
+    mode: str,
+    options: Options,
+    connectivity: int,
+    min_edge_length: float,
+    validate: bool,
+    source: str,
+    what: str,
+) -> Surface:
+    """Return the world-space surface of one lesion (component by component, outward)."""
+    affine = lesion.region_affine
+    vertices, faces, info = mesh_by_component(
+        lesion.region, affine, mode=mode, connectivity=connectivity, options=options
+    )
+    world = vertices @ affine[:3, :3].T + affine[:3, 3]
+    if min_edge_length > 0:
+        world, faces = collapse_short_edges(world, faces, min_length=min_edge_length)
+    if np.linalg.det(affine[:3, :3]) < 0:
+        # A reflected index→world map turns outward index faces inward.
+        faces = np.ascontiguousarray(faces[:, ::-1])
+    if validate:
+        check_closed_manifold(world, faces, what=what)
+        if not signed_volume(world, faces) > 0:
+            raise MeshError(f"{what}: mesh has non-positive signed volume")
+    return Surface(
+        vertices=world,
+        faces=faces,
+        label=lesion.label,
+        component=lesion.component,
+        mode=mode,
+        source=source,
+        region=lesion.region,
+        region_affine=affine,
+        touches_border=lesion.touches_border,
+        info={"connectivity": _CONNECTIVITY_NEIGHBOURS[connectivity], "world_frame": "LPS", **info},
+    )
+
+
 def surface_from_mask(
     mask: MaskSource,
     *,
@@ -247,46 +300,24 @@ def surface_from_mask(
         pieces = _components(region, connectivity) if components == "split" else [region]
         for number, piece in enumerate(pieces, start=1):
             piece_region, piece_start = _trim(piece)
-            region_affine = crop_affine(affine, start + piece_start)
-            vertices, faces, info = run_mode(
-                mode,
-                piece_region,
-                region_affine,
-                connectivity=connectivity,
-                options=chosen,
-            )
-            world = vertices @ region_affine[:3, :3].T + region_affine[:3, 3]
-            if min_edge_fraction > 0:
-                world, faces = collapse_short_edges(
-                    world, faces, min_length=min_edge_fraction * float(mask_object.spacing.min())
-                )
-            if np.linalg.det(region_affine[:3, :3]) < 0:
-                # A reflected index→world map turns outward index faces inward.
-                faces = np.ascontiguousarray(faces[:, ::-1])
             what = f"{source}: label {value}" + (f" component {number}" if len(pieces) > 1 else "")
-            if validate:
-                check_closed_manifold(world, faces, what=what)
-                if not signed_volume(world, faces) > 0:
-                    from lesioncurv.errors import MeshError
-
-                    raise MeshError(f"{what}: mesh has non-positive signed volume")
-            info = {
-                "connectivity": _CONNECTIVITY_NEIGHBOURS[connectivity],
-                "world_frame": "LPS",
-                **info,
-            }
+            lesion = _Lesion(
+                region=piece_region,
+                region_affine=crop_affine(affine, start + piece_start),
+                label=value,
+                component=number if components == "split" else 0,
+                touches_border=touches_border,
+            )
             surfaces.append(
-                Surface(
-                    vertices=world,
-                    faces=faces,
-                    label=value,
-                    component=number if components == "split" else 0,
+                _lesion_surface(
+                    lesion,
                     mode=mode,
+                    options=chosen,
+                    connectivity=connectivity,
+                    min_edge_length=min_edge_fraction * float(mask_object.spacing.min()),
+                    validate=validate,
                     source=source,
-                    region=piece_region,
-                    region_affine=region_affine,
-                    touches_border=touches_border,
-                    info=info,
+                    what=what,
                 )
             )
     return surfaces

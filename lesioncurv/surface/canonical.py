@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["canonical_axes", "canonicalise", "crop_affine"]
+__all__ = ["canonical_axes", "canonical_flips", "canonicalise", "crop_affine", "unflip_mesh"]
 
 
 def canonical_axes(affine: np.ndarray) -> tuple[tuple[int, int, int], tuple[bool, bool, bool]]:
@@ -60,3 +60,43 @@ def crop_affine(affine: np.ndarray, start: np.ndarray) -> np.ndarray:
     shifted = affine.copy()
     shifted[:3, 3] = affine[:3, 3] + affine[:3, :3] @ np.asarray(start, dtype=np.float64)
     return shifted
+
+
+def canonical_flips(region: np.ndarray) -> tuple[bool, bool, bool]:
+    """Return the axis flips that bring a region to its canonical (content-chosen) orientation.
+
+    Of the eight arrays ``region[::±1, ::±1, ::±1]``, the one whose packed bits
+    are lexicographically smallest is canonical. A region and its mirror image
+    along any index axis have the same canonical array, so every surface mode,
+    whatever asymmetric choices it makes inside (marching-cubes diagonals,
+    fine-grid placement, relaxation order), gives mirror images exactly mirrored
+    meshes. A region symmetric along an axis gives the same array either way.
+    """
+    best: bytes | None = None
+    chosen = (False, False, False)
+    for code in range(8):
+        flips = (bool(code & 1), bool(code & 2), bool(code & 4))
+        view = region[tuple(slice(None, None, -1) if f else slice(None) for f in flips)]
+        key = np.packbits(view, axis=None).tobytes()
+        if best is None or key < best:
+            best, chosen = key, flips
+    return chosen
+
+
+def unflip_mesh(
+    vertices: np.ndarray, faces: np.ndarray, shape: tuple[int, ...], flips: tuple[bool, bool, bool]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return a mesh made in a flipped region's index frame, in the unflipped region's frame.
+
+    Index ``i`` of a flipped axis of length ``n`` is ``n - 1 - i`` unflipped; an
+    odd number of flips is a reflection, so the faces are reversed to stay outward.
+    """
+    if not any(flips):
+        return vertices, faces
+    result = np.array(vertices, dtype=np.float64, copy=True)
+    for axis, flip in enumerate(flips):
+        if flip:
+            result[:, axis] = (shape[axis] - 1) - result[:, axis]
+    if sum(flips) % 2:
+        faces = np.ascontiguousarray(faces[:, ::-1])
+    return result, faces

@@ -35,7 +35,7 @@ from lesioncurv.surface.levelset import (
 from lesioncurv.surface.marching import binary_surface, level_set_surface
 from lesioncurv.surface.remesh import FieldSampler, relax_onto_level_set
 from lesioncurv.surface.smoothing import taubin_smooth
-from lesioncurv.surface.topology import signed_volume
+from lesioncurv.surface.topology import signed_volume, surface_area
 
 __all__ = [
     "DEFAULT_SURFACE_MODE",
@@ -53,6 +53,8 @@ __all__ = [
 ]
 
 MeshResult = tuple[np.ndarray, np.ndarray, dict[str, object]]
+#: A smooth body on the fine grid and how to unite details with it (None: none).
+BodyAndDetail = tuple[np.ndarray, Callable[[np.ndarray], np.ndarray] | None]
 
 
 @dataclass(frozen=True)
@@ -151,41 +153,56 @@ def _positive_box(field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return lowest, highest
 
 
-def _level_set_mesh(
-    region: np.ndarray,
-    spacing: np.ndarray,
-    *,
-    fine_spacing_mm: float | str,
-    spread_mm: float,
-    interpolation_order: int,
-    node_clearance: float,
-    relax_iterations: int,
-    shape_field: Callable[[_LesionFields], np.ndarray],
-) -> MeshResult:
-    """Return the zero-set mesh of a field built from the region's signed distance on a finer grid.
+#: The level is found when the zero-set volume is this close to the target (relative).
+_VOLUME_TOLERANCE = 1e-3
+_VOLUME_ITERATIONS = 4
+_RELAXED_VOLUME_TOLERANCE = 5e-3
 
-    ``shape_field(fields)`` returns the field to mesh on the fine grid
-    (interpolated signed distance, smoothed etc.).
+
+def _volume_level(
+    field_at: Callable[[float], np.ndarray],
+    fine_spacing: np.ndarray,
+    *,
+    target: float,
+    max_shift: float,
+) -> float:
+    """Return the level ``c`` whose field ``field_at(c) > 0`` encloses ``target`` mm³ (to 0.1 %).
+
+    Smoothing and interpolation move a distance field's zero set a little
+    inwards; shifting the smooth body's level moves it back along the normals
+    everywhere at once (a distance-like field: dV/dc = −area). Newton steps on
+    marching-cubes volumes, the shift bounded by ``max_shift`` (half the largest
+    voxel spacing, a voxel's own uncertainty).
     """
-    target = _auto(fine_spacing_mm, spacing.min())
-    factors = fine_factors(spacing, target)
-    fine_spacing = spacing / factors
-    # Enough background that the smoothed zero set cannot reach the border.
-    pad = 2 + np.ceil(3.0 * spread_mm / spacing).astype(np.int64)
-    padded = np.pad(region, [(int(p), int(p)) for p in pad])
-    fields = _LesionFields(padded, spacing, factors, int(interpolation_order))
-    field = shape_field(fields)
-    # If smoothing erased (nearly) the whole lesion — it is thinner than the
-    # smoothing length everywhere — mesh the unsmoothed distance instead.
-    fallback = not _keeps_volume(field, fine_spacing, np.count_nonzero(region) * np.prod(spacing))
-    if fallback:
-        field = fields.fine()
-    # Keep the border outside whatever the smoothing did.
-    field[[0, -1], :, :] = np.minimum(field[[0, -1], :, :], -fine_spacing.min())
-    field[:, [0, -1], :] = np.minimum(field[:, [0, -1], :], -fine_spacing.min())
-    field[:, :, [0, -1]] = np.minimum(field[:, :, [0, -1]], -fine_spacing.min())
-    field = np.ascontiguousarray(field, dtype=np.float64)
-    clear_level_in_place(field, level=0.0, clearance=node_clearance * fine_spacing.min())
+    level = 0.0
+    for _ in range(_VOLUME_ITERATIONS):
+        vertices, faces = _zero_set_surface(field_at(level))
+        if len(faces) == 0:
+            return 0.0
+        points = vertices * fine_spacing
+        error = signed_volume(points, faces) - target
+        if abs(error) <= _VOLUME_TOLERANCE * target:
+            break
+        area = surface_area(points, faces)
+        level = float(np.clip(level + error / area, -max_shift, max_shift))
+    return level
+
+
+def _shifted(
+    body: np.ndarray, combine: Callable[[np.ndarray], np.ndarray] | None, level: float
+) -> np.ndarray:
+    """Return a fresh float64 field: the body lowered by ``level``, then its details united."""
+    field = body - level
+    if combine is not None:
+        field = combine(field)
+    return np.ascontiguousarray(field, dtype=np.float64)
+
+
+def _relaxed_zero_set(
+    field: np.ndarray, fine_spacing: np.ndarray, clearance: float, relax_iterations: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return the zero set of ``field`` (modified in place), relaxed onto the level set."""
+    clear_level_in_place(field, level=0.0, clearance=clearance)
     vertices, faces = _zero_set_surface(field)
     if relax_iterations > 0:
         relaxed = relax_onto_level_set(
@@ -200,10 +217,72 @@ def _level_set_mesh(
         after = signed_volume(relaxed * fine_spacing, faces)
         if after > 0 and abs(after - before) <= 0.1 * abs(before):
             vertices = relaxed
+    return vertices, faces
+
+
+def _level_set_mesh(
+    region: np.ndarray,
+    spacing: np.ndarray,
+    *,
+    fine_spacing_mm: float | str,
+    spread_mm: float,
+    interpolation_order: int,
+    node_clearance: float,
+    relax_iterations: int,
+    shape_field: Callable[[_LesionFields], BodyAndDetail],
+) -> MeshResult:
+    """Return the zero-set mesh of a field built from the region's signed distance on a finer grid.
+
+    ``shape_field(fields)`` returns the smooth body to mesh on the fine grid
+    (interpolated signed distance, smoothed etc.) and the function that unites
+    it with the unsmoothed details (None: no details). The body's level is
+    shifted until the mesh keeps the mask's voxel volume; details are not, so
+    a thin spicule is never thinned by the shift.
+    """
+    target = _auto(fine_spacing_mm, spacing.min())
+    factors = fine_factors(spacing, target)
+    fine_spacing = spacing / factors
+    # Enough background that the smoothed zero set cannot reach the border.
+    pad = 2 + np.ceil(3.0 * spread_mm / spacing).astype(np.int64)
+    padded = np.pad(region, [(int(p), int(p)) for p in pad])
+    fields = _LesionFields(padded, spacing, factors, int(interpolation_order))
+    body, combine = shape_field(fields)
+    voxel_volume = float(np.count_nonzero(region) * np.prod(spacing))
+    # If smoothing erased (nearly) the whole lesion — it is thinner than the
+    # smoothing length everywhere — mesh the unsmoothed distance instead.
+    fallback = not _keeps_volume(_shifted(body, combine, 0.0), fine_spacing, voxel_volume)
+    if fallback:
+        body, combine = fields.fine(), None
+
+    def field_at(level: float) -> np.ndarray:
+        field = _shifted(body, combine, level)
+        # Keep the border outside whatever the smoothing and the shift did.
+        outside = -fine_spacing.min()
+        for axis in range(3):
+            edge = np.take(field, [0, -1], axis=axis)
+            index = [slice(None)] * 3
+            index[axis] = [0, -1]  # type: ignore[call-overload]
+            field[tuple(index)] = np.minimum(edge, outside)
+        return field
+
+    max_shift = 0.5 * float(spacing.max())
+    level = _volume_level(field_at, fine_spacing, target=voxel_volume, max_shift=max_shift)
+    clearance = node_clearance * fine_spacing.min()
+    vertices, faces = _relaxed_zero_set(field_at(level), fine_spacing, clearance, relax_iterations)
+    # Relaxation moves small lesions' vertices inwards a little (chords of a
+    # curved level set): one more Newton step on the relaxed mesh when it shows.
+    points = vertices * fine_spacing
+    error = signed_volume(points, faces) - voxel_volume if len(faces) else 0.0
+    if abs(error) > _RELAXED_VOLUME_TOLERANCE * voxel_volume:
+        level = float(np.clip(level + error / surface_area(points, faces), -max_shift, max_shift))
+        vertices, faces = _relaxed_zero_set(
+            field_at(level), fine_spacing, clearance, relax_iterations
+        )
     info: dict[str, object] = {
         "fine_spacing_mm": fine_spacing.tolist(),
         "refinement": factors.tolist(),
         "fell_back_to_unsmoothed": fallback,
+        "volume_level_mm": float(level),
     }
     return vertices / factors - pad, faces, info
 
@@ -230,7 +309,7 @@ def _sdf(
         interpolation_order=int(interpolation_order),
         node_clearance=node_clearance,
         relax_iterations=relax_iterations,
-        shape_field=lambda fields: fields.fine(),
+        shape_field=lambda fields: (fields.fine(), None),
     )
 
 
@@ -259,7 +338,7 @@ def _sdf_gauss(
     )
     sigma = min(_auto(sigma_mm, 0.5 * spacing.max()), 0.5 * equivalent_radius)
 
-    def smooth(fields: _LesionFields) -> np.ndarray:
+    def smooth(fields: _LesionFields) -> BodyAndDetail:
         # Smoothing a distance field moves its zero set inward by σ²H
         # (φ_σ ≈ φ + σ²/2·Δφ and Δφ = -2H): the first-order term is subtracted.
         smoothed = smoothed_fine_field(
@@ -271,8 +350,9 @@ def _sdf_gauss(
             laplacian_weight=float(shrinkage_correction) * 0.5 * sigma**2,
         )
         if detail_margin > 0:
-            smoothed = _keep_detail(
-                smoothed, fields.fine(), spacing, fields.fine_spacing, detail_margin
+            unsmoothed = fields.fine()
+            return smoothed, lambda body: _keep_detail(
+                body, unsmoothed, spacing, fields.fine_spacing, detail_margin
             )
         if thin_width_mm > 0:
             length = _auto(min_length_mm, max(2.0, 1.5 * float(spacing.max())))
@@ -281,10 +361,11 @@ def _sdf_gauss(
             )
             if thin.any():
                 # The protrusions' own distance, unsmoothed, united with the body.
-                distance = signed_distance(thin, spacing)
-                detail = upsample(distance, fields.factors, order=fields.order)
-                smoothed = np.maximum(smoothed, detail)
-        return smoothed
+                detail = upsample(
+                    signed_distance(thin, spacing), fields.factors, order=fields.order
+                )
+                return smoothed, lambda body: np.maximum(body, detail)
+        return smoothed, None
 
     mesh = _level_set_mesh(
         region,
