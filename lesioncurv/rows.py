@@ -37,6 +37,7 @@ from lesioncurv.lesions import (
     configured_surfaces,
     lesion_surfaces,
 )
+from lesioncurv.mesh import euler_characteristic
 from lesioncurv.read import Mask, check_same_geometry, read_mask
 from lesioncurv.surface import Surface
 
@@ -157,7 +158,7 @@ def _identity_cells(
 
 
 def _surface_cells(
-    named: NamedSurface, options: Mapping[str, Any], *, r_eq: float, chi: int
+    named: NamedSurface, options: Mapping[str, Any], *, r_eq: float
 ) -> tuple[dict[str, Any], str]:
     """Return the columns of one named surface and a warning about them ("" if none)."""
     name, surface = named.name, named.surface
@@ -178,17 +179,24 @@ def _surface_cells(
         named.fields,
         named.fields["vertex_area"],
         r_eq=r_eq,
-        euler_characteristic=chi,
+        # Gauss–Bonnet of this surface: ∫G dA over it is 2π·χ of its own mesh.
+        euler_characteristic=euler_characteristic(surface.faces),
         slice_axis=slice_axis_from_affine(surface.region_affine),
         prefix=f"{name}_",
         **options,
     )
     cells.update(descriptors)
     nonfinite = sum(1 for value in descriptors.values() if not np.isfinite(value))
-    warning = (
-        f"{name}: {nonfinite} descriptors are NaN (see n_nonfinite columns)" if nonfinite else ""
-    )
-    return cells, warning
+    notes = [f"{nonfinite} descriptors are NaN (see n_nonfinite columns)"] if nonfinite else []
+    fallbacks = surface.info.get("topology_fallbacks") or []
+    if fallbacks:
+        # The mode would have changed the mask's topology there (a false handle,
+        # a shredded wall): those components were meshed as listed instead.
+        notes.append(
+            f"{len(fallbacks)} component(s) meshed with {', '.join(sorted(set(fallbacks)))} "
+            "to keep the mask's topology"
+        )
+    return cells, "; ".join(f"{name}: {note}" for note in notes)
 
 
 def _lesion_row(
@@ -207,10 +215,9 @@ def _lesion_row(
     shape = surface_shape_features(raw, prefix=SHAPE_PREFIX)
     row.update(shape)
     r_eq = shape[f"{SHAPE_PREFIX}r_eq"]
-    chi = int(shape[f"{SHAPE_PREFIX}euler_characteristic"])
     options = _descriptor_options(config)
     for named in surfaces:
-        cells, warning = _surface_cells(named, options, r_eq=r_eq, chi=chi)
+        cells, warning = _surface_cells(named, options, r_eq=r_eq)
         row.update(cells)
         if warning:
             warnings.append(warning)
