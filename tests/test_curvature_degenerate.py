@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 import lesioncurv
-from lesioncurv.curvature import curvatures, face_curvatures
-from lesioncurv.errors import MeshError
+from lesioncurv.curvature import CurvatureOptions, curvatures, face_curvatures, mesh_geometry
+from lesioncurv.curvature.options import MAX_NORMAL_ITERATIONS
+from lesioncurv.errors import ConfigError, MeshError
 from lesioncurv.mesh import edge_face_counts
 from phantoms import meshes
 
@@ -81,6 +82,22 @@ def test_bad_options(kwargs: dict) -> None:
     v, f = meshes.icosphere(1)
     with pytest.raises(ValueError):
         curvatures(v, f, **kwargs)
+
+
+@pytest.mark.parametrize("iterations", [MAX_NORMAL_ITERATIONS + 1, 1e9])
+def test_engine_obeys_the_configuration_bound(iterations: float) -> None:
+    """A direct call refuses what a configuration file refuses (one rule: CurvatureOptions)."""
+    v, f = meshes.icosphere(1)
+    message = f"'normal_iterations' must be ≤ {MAX_NORMAL_ITERATIONS}"
+    with pytest.raises(ConfigError, match=f"curvatures\\(\\): {message}"):
+        curvatures(v, f, normal_iterations=iterations)
+    with pytest.raises(ConfigError, match=f"mesh_geometry\\(\\): {message}"):
+        mesh_geometry(v, f, normal_iterations=iterations)
+    with pytest.raises(ConfigError, match=message):
+        CurvatureOptions(normal_iterations=iterations)
+    assert np.isfinite(
+        curvatures(v, f, normal_iterations=MAX_NORMAL_ITERATIONS)["H_triangular"]
+    ).all()
 
 
 def test_integer_and_list_input() -> None:

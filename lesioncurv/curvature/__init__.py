@@ -1,6 +1,6 @@
 """Stage 3: curvature of triangle meshes, pure functions of ``(vertices, faces)``.
 
-- :func:`curvatures` — per-vertex values of the six methods of SPEC.md.
+- :func:`curvatures` — per-vertex values of the six methods of docs/methods.md.
 - :func:`face_curvatures` — the paper's per-triangle H_t, G_t, k1, k2, v_t.
 - :func:`mesh_geometry` — the shared per-face geometry (:class:`MeshGeometry`).
 - :class:`CurvatureOptions` — the configuration's normal and weighting options.

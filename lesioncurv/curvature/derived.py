@@ -1,4 +1,4 @@
-"""Quantities derived from mean and Gaussian curvature (SPEC.md, "Conventions")."""
+"""Quantities derived from mean and Gaussian curvature (docs/methods.md, "Conventions")."""
 
 from __future__ import annotations
 

@@ -2,8 +2,8 @@
 
 Everything here is computed once per mesh by :func:`mesh_geometry` and reused
 by :func:`lesioncurv.curvature.curvatures` and
-:func:`lesioncurv.curvature.face_curvatures` (SPEC.md, "Per-face building
-blocks"; paper Eqs. 2, 6–10).
+:func:`lesioncurv.curvature.face_curvatures` (docs/methods.md, "Conventions"
+and "Vertex normals and the normal/angle circularity"; paper Eqs. 2, 6–10).
 
 Corner convention. Face ``t`` has corners ``k = 0, 1, 2`` at vertices
 ``x_0, x_1, x_2`` (``a, b, c`` in the paper). Edge ``E_k`` is the edge
@@ -30,6 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from lesioncurv.curvature import _kernels as _k
+from lesioncurv.curvature.options import NORMAL_RULES, checked_options
 from lesioncurv.mesh import check_edges, validate_mesh
 
 __all__ = [
@@ -46,9 +47,6 @@ __all__ = [
     "set_num_threads",
     "validate_mesh",
 ]
-
-#: Vertex-normal rules (paper Sec. 2.5, SPEC "The normal/angle circularity").
-NORMAL_RULES = ("tip", "angle", "area", "max")
 
 #: A face is degenerate when ``2·A_t <= DEGENERATE_TOLERANCE · L²`` with ``L``
 #: its longest edge, i.e. its smallest angle is below ~1e-12 rad, or all its
@@ -358,14 +356,16 @@ def mesh_geometry(
     faces : (m, 3) array_like of int
         Vertex indices, counter-clockwise seen from outside.
     normals : {"tip", "angle", "area", "max"}
-        Vertex normal rule (SPEC "The normal/angle circularity", paper
-        Sec. 2.5). ``"angle"``: ``n⁰ = (Σ φ_tp n_t)⁰``. ``"tip"``: starting
-        from ``n⁰``, ``normal_iterations`` times ``n = (Σ φ'_tp n_t)⁰`` with
-        ``φ'`` measured against the previous normal. ``"area"``:
-        ``(Σ A_t n_t)⁰``. ``"max"``: Max (1999), ``(Σ N_t/(|e1|²|e2|²))⁰``.
+        Vertex normal rule (docs/methods.md, "Vertex normals and the
+        normal/angle circularity"; paper Sec. 2.5). ``"angle"``:
+        ``n⁰ = (Σ φ_tp n_t)⁰``. ``"tip"``: starting from ``n⁰``,
+        ``normal_iterations`` times ``n = (Σ φ'_tp n_t)⁰`` with ``φ'``
+        measured against the previous normal. ``"area"``: ``(Σ A_t n_t)⁰``.
+        ``"max"``: Max (1999), ``(Σ N_t/(|e1|²|e2|²))⁰``.
     normal_iterations : int
-        Number of refinements of the ``"tip"`` normal (0 gives ``"angle"``).
-        Ignored by the other rules.
+        Number of refinements of the ``"tip"`` normal, 0 to
+        :data:`~lesioncurv.curvature.options.MAX_NORMAL_ITERATIONS` (0 gives
+        ``"angle"``). Ignored by the other rules.
 
     Returns
     -------
@@ -378,23 +378,27 @@ def mesh_geometry(
     MeshError
         On malformed input or an unsound mesh (see
         :func:`lesioncurv.mesh.validate_mesh`).
-    ValueError
-        On an unknown normal rule or a negative ``normal_iterations``.
+    lesioncurv.errors.ConfigError
+        (a ValueError) on an option the configuration refuses too
+        (:class:`~lesioncurv.curvature.CurvatureOptions`): an unknown normal
+        rule, or a ``normal_iterations`` that is no integer within its bounds.
     """
-    check_normal_options(normals, normal_iterations)
+    options = checked_options(
+        "mesh_geometry()", normals=normals, normal_iterations=normal_iterations
+    )
     v, f = validate_mesh(vertices, faces, topology=False)
     boundary = check_edges(f, v.shape[0])
-    return _mesh_geometry(v, f, boundary, normals, int(normal_iterations), None)
+    return _mesh_geometry(v, f, boundary, options.normals, options.normal_iterations, None)
 
 
-def check_normal_options(normals: str, normal_iterations: object) -> None:
-    """Raise ValueError on an unknown normal rule or a bad ``normal_iterations``."""
-    if normals not in NORMAL_RULES:
-        raise ValueError(f"normals must be one of {NORMAL_RULES}, got {normals!r}")
-    if isinstance(normal_iterations, bool) or not isinstance(normal_iterations, (int, np.integer)):
-        raise ValueError(f"normal_iterations must be an integer >= 0, got {normal_iterations!r}")
-    if normal_iterations < 0:
-        raise ValueError(f"normal_iterations must be >= 0, got {normal_iterations}")
+#: The face-basics kernel's rule for the first vertex normals of each ``normals`` choice
+#: (``tip`` starts from the angle normal and refines it).
+_FIRST_NORMALS = {
+    "tip": _k.RULE_ANGLE,
+    "angle": _k.RULE_ANGLE,
+    "area": _k.RULE_AREA,
+    "max": _k.RULE_MAX,
+}
 
 
 def _mesh_geometry(
@@ -409,49 +413,10 @@ def _mesh_geometry(
     ``boundary`` from :func:`lesioncurv.mesh.check_edges`). With ``scratch``, the per-face
     arrays of the result live in it (for a geometry private to one engine call); the
     per-vertex ones are always fresh (:func:`curvatures` returns some of them)."""
-    rule = {"tip": _k.RULE_ANGLE, "angle": _k.RULE_ANGLE, "area": _k.RULE_AREA, "max": _k.RULE_MAX}
     n = v.shape[0]
-    m = f.shape[0]
-    want_angle_normals = normals in ("tip", "angle")
-    ranges = split_ranges(m, m)
-    vertex_ranges = split_ranges(n, m)
-    # every large array comes from numpy (huge-page advice; see _kernels); the
-    # scratch ones from the call's workspace, when there is one
-    # (without one, a fresh workspace: every array is a new allocation)
-    work = scratch if scratch is not None else Workspace()
-    double_area = work.array("double_area", (m,))
-    face_normals = work.array("face_normals", (m, 3))
-    degenerate = work.array("degenerate", (m,), np.bool_)
-    phi_p = work.array("projected_tip_angles", (m, 3))
-    solid_angles = work.array("solid_angles", (m,))
-    # per split: its own per-vertex sums and cache-sized block buffers
-    sums = [
-        work.array(f"sums{i}", (n, _k.GEOMETRY_CHANNELS), zero=True) for i in range(len(ranges))
-    ]
-    buffers = [
-        tuple(
-            work.array(f"block{i}_{j}", shape)
-            for j, shape in enumerate(((BLOCK, 3), (BLOCK, 3), (BLOCK,), (BLOCK,)))
-        )
-        for i in range(len(ranges))
-    ]
-
-    def basics(index: int, first: int, last: int) -> None:
-        block_a, block_b = buffers[index][:2]
-        for lo in range(first, last, BLOCK):
-            hi = min(lo + BLOCK, last)
-            dots, tip = block_a[: hi - lo], block_b[: hi - lo]
-            _k.face_basics(
-                v, f, DEGENERATE_TOLERANCE, rule[normals], lo, hi,
-                double_area, face_normals, degenerate, tip, dots, sums[index],
-            )  # fmt: skip
-            np.arctan2(tip, dots, out=tip)
-            _k.add_tip_sums(
-                f, tip, face_normals, degenerate, lo, hi, want_angle_normals, sums[index]
-            )
-
-    run_split(basics, ranges)
-    total = add_parts(sums)
+    # (without a workspace, a fresh one: every array is a new allocation)
+    passes = _GeometryPasses(v, f, scratch if scratch is not None else Workspace())
+    total = passes.face_basics(normals)
     # the per-vertex results are rows of one block: one large allocation (huge-page
     # advice) instead of five of 8n bytes each (4 MB at 500k vertices: below numpy's
     # 4 MiB threshold, so each would take ~1000 first-touch page faults per call)
@@ -459,63 +424,20 @@ def _mesh_geometry(
     vertex_areas, mixed, tip_sums, projected_sums, valid_projected_sums = per_vertex
     per_vertex[:3] = total[:, :3].T
     has_face = total[:, 3] > 0.0  # a non-degenerate face has all tip angles > 0
-
-    def unit(vectors: np.ndarray, out: np.ndarray) -> np.ndarray:
-        # a zero sum (faces that cancel, or no face) takes the first face's normal
-        fallback = np.zeros((0, 3))
-        if _k.has_zero_rows(vectors):
-            fallback = _k.first_face_normals(f, face_normals, degenerate, n)
-        run_split(lambda i, lo, hi: _k.normalise(vectors, fallback, lo, hi, out), vertex_ranges)
-        return out
-
-    vn = unit(np.ascontiguousarray(total[:, 4:]), np.empty((n, 3)))
+    vn = passes.unit(np.ascontiguousarray(total[:, 4:]), np.empty((n, 3)))
     # the normal and angle sums below reuse the buffers of these sums (done with)
     iterations = int(normal_iterations) if normals == "tip" else 0
-    normal_sums = [work.array(f"sums{i}", (n, 3)) for i in range(len(ranges))]
-
-    def refine(index: int, first: int, last: int) -> None:
-        # the angles of a block are not kept: only their normal sums are needed
-        y_all, x_all, num, den = buffers[index]
-        normal_sums[index][:] = 0.0
-        for lo in range(first, last, BLOCK):
-            hi = min(lo + BLOCK, last)
-            y, x = y_all[: hi - lo], x_all[: hi - lo]
-            _k.projected_angle_arguments(
-                v, f, double_area, degenerate, vn, lo, hi, False, y, x, num, den
-            )
-            np.arctan2(y, x, out=y)
-            _k.add_angle_normals(f, y, face_normals, degenerate, lo, hi, normal_sums[index])
-
-    for _ in range(iterations):
-        run_split(refine, ranges)
-        unit(add_parts(normal_sums), vn)
-    angle_sums = [work.array(f"sums{i}", (n, 2), zero=True) for i in range(len(ranges))]
-
-    def final(index: int, first: int, last: int) -> None:
-        y_all, x_all, num_all, den_all = buffers[index]
-        for lo in range(first, last, BLOCK):
-            hi = min(lo + BLOCK, last)
-            y, x = y_all[: hi - lo], x_all[: hi - lo]
-            num, den = num_all[: hi - lo], den_all[: hi - lo]
-            _k.projected_angle_arguments(
-                v, f, double_area, degenerate, vn, lo, hi, True, y, x, num, den
-            )
-            np.arctan2(y, x, out=phi_p[lo:hi])
-            np.arctan2(num, den, out=solid_angles[lo:hi])
-            _k.add_angle_sums(f, phi_p, degenerate, lo, hi, angle_sums[index])
-        solid_angles[first:last] *= 2.0
-
-    run_split(final, ranges)
-    per_vertex[3:] = add_parts(angle_sums).T
+    passes.refine_normals(vn, iterations)
+    per_vertex[3:] = passes.projected_angles(vn).T
     return MeshGeometry(
         vertices=v,
         faces=f,
-        double_face_areas=double_area,
-        face_normals=face_normals,
-        degenerate=degenerate,
+        double_face_areas=passes.double_area,
+        face_normals=passes.face_normals,
+        degenerate=passes.degenerate,
         vertex_normals=vn,
-        projected_tip_angles=phi_p,
-        solid_angles=solid_angles,
+        projected_tip_angles=passes.projected_tip_angles,
+        solid_angles=passes.solid_angles,
         tip_angle_sums=tip_sums,
         projected_tip_angle_sums=projected_sums,
         valid_projected_tip_angle_sums=valid_projected_sums,
@@ -526,3 +448,125 @@ def _mesh_geometry(
         normal_rule=normals,
         normal_iterations=iterations,
     )
+
+
+class _GeometryPasses:
+    """The face passes of :func:`_mesh_geometry` over one mesh, in their order: face basics,
+    normal refinements, final projected angles.
+
+    They share the per-face arrays they fill and, per split of the faces, cache-sized
+    block buffers and one per-vertex sum buffer (``sums{i}`` of the workspace: each pass's
+    sums reuse it, so a pass's sums are valid until the next pass starts).
+    """
+
+    def __init__(self, v: np.ndarray, f: np.ndarray, work: Workspace) -> None:
+        self.v, self.f, self.work = v, f, work
+        self.n, m = v.shape[0], f.shape[0]
+        self.ranges = split_ranges(m, m)
+        self.vertex_ranges = split_ranges(self.n, m)
+        # every large array comes from numpy (huge-page advice; see _kernels); the
+        # scratch ones from the call's workspace
+        self.double_area = work.array("double_area", (m,))
+        self.face_normals = work.array("face_normals", (m, 3))
+        self.degenerate = work.array("degenerate", (m,), np.bool_)
+        self.projected_tip_angles = work.array("projected_tip_angles", (m, 3))
+        self.solid_angles = work.array("solid_angles", (m,))
+        self.buffers = [
+            tuple(
+                work.array(f"block{i}_{j}", shape)
+                for j, shape in enumerate(((BLOCK, 3), (BLOCK, 3), (BLOCK,), (BLOCK,)))
+            )
+            for i in range(len(self.ranges))
+        ]
+
+    def split_sums(self, width: int, *, zero: bool) -> list[np.ndarray]:
+        """Return one (n, width) per-vertex sum per split of the faces."""
+        return [
+            self.work.array(f"sums{i}", (self.n, width), zero=zero) for i in range(len(self.ranges))
+        ]
+
+    def face_basics(self, normals: str) -> np.ndarray:
+        """Fill areas, face normals and degeneracy; return the per-vertex sums of the basics
+        pass (n, ``GEOMETRY_CHANNELS``): areas, tip angles and first normal sums."""
+        v, f = self.v, self.f
+        sums = self.split_sums(_k.GEOMETRY_CHANNELS, zero=True)
+        rule = _FIRST_NORMALS[normals]
+        want_angle_normals = normals in ("tip", "angle")
+
+        def basics(index: int, first: int, last: int) -> None:
+            block_a, block_b = self.buffers[index][:2]
+            for lo in range(first, last, BLOCK):
+                hi = min(lo + BLOCK, last)
+                dots, tip = block_a[: hi - lo], block_b[: hi - lo]
+                _k.face_basics(
+                    v, f, DEGENERATE_TOLERANCE, rule, lo, hi,
+                    self.double_area, self.face_normals, self.degenerate, tip, dots, sums[index],
+                )  # fmt: skip
+                np.arctan2(tip, dots, out=tip)
+                _k.add_tip_sums(
+                    f, tip, self.face_normals, self.degenerate, lo, hi, want_angle_normals,
+                    sums[index],
+                )  # fmt: skip
+
+        run_split(basics, self.ranges)
+        return add_parts(sums)
+
+    def unit(self, vectors: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Write the unit vectors of per-vertex sums to ``out`` and return it."""
+        # a zero sum (faces that cancel, or no face) takes the first face's normal
+        fallback = np.zeros((0, 3))
+        if _k.has_zero_rows(vectors):
+            fallback = _k.first_face_normals(self.f, self.face_normals, self.degenerate, self.n)
+        run_split(
+            lambda i, lo, hi: _k.normalise(vectors, fallback, lo, hi, out), self.vertex_ranges
+        )
+        return out
+
+    def refine_normals(self, vn: np.ndarray, iterations: int) -> None:
+        """Replace the vertex normals ``vn``, ``iterations`` times, by the unit φ'-weighted
+        sums of the face normals, φ' measured against the previous ``vn``."""
+        v, f = self.v, self.f
+        normal_sums = self.split_sums(3, zero=False)
+
+        def refine(index: int, first: int, last: int) -> None:
+            # the angles of a block are not kept: only their normal sums are needed
+            y_all, x_all, num, den = self.buffers[index]
+            normal_sums[index][:] = 0.0
+            for lo in range(first, last, BLOCK):
+                hi = min(lo + BLOCK, last)
+                y, x = y_all[: hi - lo], x_all[: hi - lo]
+                _k.projected_angle_arguments(
+                    v, f, self.double_area, self.degenerate, vn, lo, hi, False, y, x, num, den
+                )
+                np.arctan2(y, x, out=y)
+                _k.add_angle_normals(
+                    f, y, self.face_normals, self.degenerate, lo, hi, normal_sums[index]
+                )
+
+        for _ in range(iterations):
+            run_split(refine, self.ranges)
+            self.unit(add_parts(normal_sums), vn)
+
+    def projected_angles(self, vn: np.ndarray) -> np.ndarray:
+        """Fill the projected tip angles φ' against ``vn`` and the solid angles ω_t; return the
+        per-vertex sums (n, 2): Σ φ' and Σ φ' over the non-degenerate faces."""
+        v, f = self.v, self.f
+        phi_p, solid_angles = self.projected_tip_angles, self.solid_angles
+        angle_sums = self.split_sums(2, zero=True)
+
+        def final(index: int, first: int, last: int) -> None:
+            y_all, x_all, num_all, den_all = self.buffers[index]
+            for lo in range(first, last, BLOCK):
+                hi = min(lo + BLOCK, last)
+                y, x = y_all[: hi - lo], x_all[: hi - lo]
+                num, den = num_all[: hi - lo], den_all[: hi - lo]
+                _k.projected_angle_arguments(
+                    v, f, self.double_area, self.degenerate, vn, lo, hi, True, y, x, num, den
+                )
+                np.arctan2(y, x, out=phi_p[lo:hi])
+                np.arctan2(num, den, out=solid_angles[lo:hi])
+                _k.add_angle_sums(f, phi_p, self.degenerate, lo, hi, angle_sums[index])
+            solid_angles[first:last] *= 2.0
+
+        run_split(final, self.ranges)
+        return add_parts(angle_sums)

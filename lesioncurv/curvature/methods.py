@@ -1,9 +1,9 @@
-"""The six curvature methods of SPEC.md, principal curvatures and directions.
+"""The six curvature methods, principal curvatures and directions.
 
 Public entry points: :func:`curvatures` (per vertex) and
 :func:`face_curvatures` (per face). The formulas, their paper equation
-numbers and every choice SPEC leaves open are written out in
-``docs/methods.md``.
+numbers and every choice the paper leaves open are written out in
+``docs/methods.md`` ("The six methods" and after).
 """
 
 from __future__ import annotations
@@ -20,12 +20,12 @@ from lesioncurv.curvature.geometry import (
     Workspace,
     _mesh_geometry,
     add_parts,
-    check_normal_options,
     mesh_geometry,
     run_split,
     split_ranges,
     workspace,
 )
+from lesioncurv.curvature.options import WEIGHTINGS, CurvatureOptions, checked_options
 from lesioncurv.errors import MeshError
 from lesioncurv.mesh import check_edges, validate_mesh
 
@@ -41,8 +41,8 @@ __all__ = [
 #: Method groups accepted by ``curvatures(..., methods=...)``.
 METHODS = ("triangular", "vertex", "laplace_beltrami", "concentrated", "barycentric", "direction")
 
-#: Transfer weightings (SPEC "Weighting variants").
-WEIGHTINGS = ("paper", "area")
+# the mean-curvature methods whose k1, k2 pair with G_vertex, in result order
+_VERTEX_MEANS = ("laplace_beltrami", "concentrated", "barycentric")
 
 # corner slots per block of the dihedral-angle pass (its three buffers stay in cache)
 _DIHEDRAL_SLOTS = 16384
@@ -160,8 +160,8 @@ def _vertex_directions(
 def _concentrated_mean(
     geom: MeshGeometry, adjacency: tuple[np.ndarray, ...], out: np.ndarray, scratch: Workspace
 ) -> np.ndarray:
-    """Write the dihedral-angle (concentrated) mean curvature to ``out`` (Eqs. 14–17 as SPEC
-    reads them) and return it.
+    """Write the dihedral-angle (concentrated) mean curvature to ``out`` (Eqs. 14–17 as
+    docs/methods.md reads them, "The six methods", 5) and return it.
 
     ``H_p = Σ_{edges pq} |pq| β_pq / (4 A'_p)``, ``β`` the signed angle between
     the two face normals, positive on convex edges; boundary, non-manifold and
@@ -360,7 +360,7 @@ def curvatures(
     normal_iterations: int = 1,
     methods: Collection[str] | None = None,
 ) -> dict[str, np.ndarray]:
-    """Return per-vertex curvatures of a triangle mesh by the six methods of SPEC.md.
+    """Return per-vertex curvatures of a triangle mesh by the six methods of docs/methods.md.
 
     Parameters
     ----------
@@ -372,14 +372,15 @@ def curvatures(
     normals : {"tip", "angle", "area", "max"}
         Vertex normal rule (paper Sec. 2.5; see :func:`mesh_geometry`).
     weighting : {"area", "paper"}
-        Transfer weights of per-face curvatures: ``φ'_tp`` (``"paper"``,
-        Eq. 10 exactly) or ``φ'_tp·A_t`` (``"area"``, SPEC "Weighting
-        variants"; the default, chosen on the anisotropic-phantom benchmark,
-        docs/surfaces.md "The default"). Applies to the triangular H and G and
-        the barycentric mean; normals and principal directions always use
-        ``φ'_tp``.
+        Transfer weights of per-face curvatures (docs/methods.md, "Transfer
+        (Eq. 10) and the weighting option"): ``φ'_tp`` (``"paper"``, Eq. 10
+        exactly) or ``φ'_tp·A_t`` (``"area"``, the default, chosen on the
+        anisotropic-phantom benchmark). Applies to the triangular H and G and
+        the barycentric mean; normals and directions always use ``φ'_tp``.
     normal_iterations : int
-        Refinements of the ``"tip"`` normal (SPEC circularity rule).
+        Refinements of the ``"tip"`` normal, 0 to
+        :data:`~lesioncurv.curvature.options.MAX_NORMAL_ITERATIONS`
+        (docs/methods.md, "Vertex normals and the normal/angle circularity").
     methods : collection of str, optional
         Subset of :data:`METHODS` to compute (default: all). Values do not
         depend on the subset. ``"triangular"`` gives ``H_/G_/k1_/k2_triangular``;
@@ -407,35 +408,38 @@ def curvatures(
     lesioncurv.errors.MeshError
         On malformed or unsound meshes (:func:`lesioncurv.mesh.validate_mesh`).
     ValueError
-        On unknown option values.
+        On unknown ``methods``; a ``lesioncurv.errors.ConfigError`` on the
+        options the configuration refuses too (:class:`CurvatureOptions`).
 
     Notes
     -----
     Meshes of at least ``geometry.SPLIT_MIN_FACES`` faces are processed as two
     halves on two threads (``geometry.get_num_threads()``; one with
-    ``LESIONCURV_THREADS=1`` or ``geometry.set_num_threads(1)``). The split
-    depends on the mesh only: the same mesh gives the same bits on every call,
-    on one thread or two. Scratch arrays are kept for the next call
+    ``LESIONCURV_THREADS=1``); the split depends on the mesh only, so the bits
+    do not depend on the threads. Scratch arrays are kept for the next call
     (``geometry.clear_workspaces()`` frees them); returned arrays are fresh,
-    and the per-vertex scalar results are rows of one (k, n) array (each row a
-    contiguous view). See ``docs/methods.md``, "Implementation and speed".
+    the per-vertex scalars rows of one (k, n) array. See ``docs/methods.md``,
+    "Implementation and speed".
     """
-    if weighting not in WEIGHTINGS:
-        raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
-    if methods is None:
-        wanted = set(METHODS)
-    else:
-        if isinstance(methods, str):
-            methods = (methods,)
-        wanted = set(methods)
-        unknown = wanted - set(METHODS)
-        if unknown:
-            raise ValueError(f"unknown methods {sorted(unknown)}; choose from {METHODS}")
-    check_normal_options(normals, normal_iterations)
+    options = checked_options(
+        "curvatures()", normals=normals, weighting=weighting, normal_iterations=normal_iterations
+    )
+    wanted = _wanted_methods(methods)
     with workspace() as scratch:
-        return _curvatures(
-            vertices, faces, normals, weighting, int(normal_iterations), wanted, scratch
-        )
+        return _curvatures(vertices, faces, options, wanted, scratch)
+
+
+def _wanted_methods(methods: Collection[str] | None) -> set[str]:
+    """Return the set of :data:`METHODS` a ``methods=`` argument asks for (None: all)."""
+    if methods is None:
+        return set(METHODS)
+    if isinstance(methods, str):
+        methods = (methods,)
+    wanted = set(methods)
+    unknown = wanted - set(METHODS)
+    if unknown:
+        raise ValueError(f"unknown methods {sorted(unknown)}; choose from {METHODS}")
+    return wanted
 
 
 def _checked_geometry(
@@ -454,29 +458,23 @@ def _checked_geometry(
 def _curvatures(
     vertices: object,
     faces: object,
-    normals: str,
-    weighting: str,
-    normal_iterations: int,
+    options: CurvatureOptions,
     wanted: set[str],
     scratch: Workspace,
 ) -> dict[str, np.ndarray]:
     """:func:`curvatures` with its options checked, scratch arrays from ``scratch``."""
-    geom, adjacency = _checked_geometry(vertices, faces, normals, normal_iterations, scratch)
-    means = [name for name in ("laplace_beltrami", "concentrated", "barycentric") if name in wanted]
+    geom, adjacency = _checked_geometry(
+        vertices, faces, options.normals, options.normal_iterations, scratch
+    )
+    means = [name for name in _VERTEX_MEANS if name in wanted]
+    names = _scalar_names("triangular" in wanted, "vertex" in wanted, means)
     # every per-vertex scalar result is a row of one block: one large allocation
     # (huge-page advice) instead of up to 14 separate ones
-    names = ["H_triangular", "G_triangular", "k1_triangular", "k2_triangular"] * (
-        "triangular" in wanted
-    )
-    if "vertex" in wanted or means:
-        names.append("G_vertex")
-    for name in means:
-        names += [f"H_{name}", f"k1_{name}", f"k2_{name}"]
     block = np.empty((len(names), geom.n_vertices))
     out: dict[str, np.ndarray] = dict(zip(names, block, strict=True))
 
     q = (
-        _run_kernel(geom, weighting, scratch=scratch)
+        _run_kernel(geom, options.weighting, scratch=scratch)
         if wanted & {"triangular", "laplace_beltrami", "barycentric", "direction"}
         else {}
     )
@@ -486,46 +484,68 @@ def _curvatures(
         _concentrated_mean(geom, adjacency, out["H_concentrated"], scratch)
 
     def finish(index: int, lo: int, hi: int) -> None:
-        # the per-vertex results of vertices lo:hi from their sums
-        def divide(num: np.ndarray, den: np.ndarray, into: np.ndarray) -> np.ndarray:
-            with np.errstate(invalid="ignore", divide="ignore"):
-                return np.divide(num[lo:hi], den[lo:hi], out=into[lo:hi])
-
-        def principal(kind: str, G: np.ndarray) -> None:
-            _k.principal_from_mean_gaussian(
-                out[f"H_{kind}"][lo:hi],
-                G[lo:hi],
-                out[f"k1_{kind}"][lo:hi],
-                out[f"k2_{kind}"][lo:hi],
-            )
-
-        if "triangular" in wanted:
-            divide(q["H_num"], q["w_sum"], out["H_triangular"])
-            divide(q["G_num"], q["w_sum"], out["G_triangular"])
-            principal("triangular", out["G_triangular"])
-        if "G_vertex" in out:
-            # angle deficit (Eqs. 11-12): (φ'_p − φ_p)/(A_p/3)
-            deficit = out["G_vertex"][lo:hi]
-            np.subtract(
-                geom.projected_tip_angle_sums[lo:hi], geom.tip_angle_sums[lo:hi], out=deficit
-            )
-            divide(out["G_vertex"], geom.vertex_areas, out["G_vertex"])
-        for name in means:
-            if name == "laplace_beltrami":  # Eq. 13, signed by n_p
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    np.divide(
-                        q["lb_num"][lo:hi],
-                        4.0 * geom.mixed_areas[lo:hi],
-                        out=out[f"H_{name}"][lo:hi],
-                    )
-            elif name == "barycentric":  # Eqs. 18-19
-                H = divide(q["b_num"], q["b_den"], out[f"H_{name}"])
-                # a vertex none of whose corners is usable (n_p ⟂ every N_t) gets 0, not NaN
-                H[q["b_den"][lo:hi] <= 0] = 0.0
-            principal(name, out["G_vertex"])
+        _vertex_results(geom, q, out, "triangular" in wanted, means, lo, hi)
 
     run_split(finish, split_ranges(geom.n_vertices, geom.n_faces))
+    return _with_mesh_fields(out, geom)
 
+
+def _scalar_names(triangular: bool, vertex: bool, means: list[str]) -> list[str]:
+    """Return the names of the per-vertex scalar results, in result order."""
+    names = ["H_triangular", "G_triangular", "k1_triangular", "k2_triangular"] * triangular
+    if vertex or means:
+        names.append("G_vertex")  # the means' k1, k2 pair with it
+    for name in means:
+        names += [f"H_{name}", f"k1_{name}", f"k2_{name}"]
+    return names
+
+
+def _vertex_results(
+    geom: MeshGeometry,
+    q: dict[str, np.ndarray],
+    out: dict[str, np.ndarray],
+    triangular: bool,
+    means: list[str],
+    lo: int,
+    hi: int,
+) -> None:
+    """Write the per-vertex results of vertices lo:hi from their sums ``q`` into ``out``
+    (``H_concentrated`` is there already)."""
+
+    def divide(num: np.ndarray, den: np.ndarray, into: np.ndarray) -> np.ndarray:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.divide(num[lo:hi], den[lo:hi], out=into[lo:hi])
+
+    def principal(kind: str, G: np.ndarray) -> None:
+        _k.principal_from_mean_gaussian(
+            out[f"H_{kind}"][lo:hi], G[lo:hi], out[f"k1_{kind}"][lo:hi], out[f"k2_{kind}"][lo:hi]
+        )
+
+    if triangular:
+        divide(q["H_num"], q["w_sum"], out["H_triangular"])
+        divide(q["G_num"], q["w_sum"], out["G_triangular"])
+        principal("triangular", out["G_triangular"])
+    if "G_vertex" in out:
+        # angle deficit (Eqs. 11-12): (φ'_p − φ_p)/(A_p/3)
+        deficit = out["G_vertex"][lo:hi]
+        np.subtract(geom.projected_tip_angle_sums[lo:hi], geom.tip_angle_sums[lo:hi], out=deficit)
+        divide(out["G_vertex"], geom.vertex_areas, out["G_vertex"])
+    for name in means:
+        if name == "laplace_beltrami":  # Eq. 13, signed by n_p
+            with np.errstate(invalid="ignore", divide="ignore"):
+                np.divide(
+                    q["lb_num"][lo:hi], 4.0 * geom.mixed_areas[lo:hi], out=out[f"H_{name}"][lo:hi]
+                )
+        elif name == "barycentric":  # Eqs. 18-19
+            H = divide(q["b_num"], q["b_den"], out[f"H_{name}"])
+            # a vertex none of whose corners is usable (n_p ⟂ every N_t) gets 0, not NaN
+            H[q["b_den"][lo:hi] <= 0] = 0.0
+        principal(name, out["G_vertex"])
+
+
+def _with_mesh_fields(out: dict[str, np.ndarray], geom: MeshGeometry) -> dict[str, np.ndarray]:
+    """Return ``out`` with the geometry's per-vertex fields added and NaN at the vertices
+    without a non-degenerate face (except their area and boundary flag)."""
     out["normal"] = geom.vertex_normals
     out["vertex_area"] = geom.vertex_areas
     out["projected_angle_sum"] = geom.projected_tip_angle_sums

@@ -1,19 +1,28 @@
 """The curvature stage's options: vertex normals and transfer weighting.
 
-The choices are the engine's own tables (:data:`~lesioncurv.curvature.geometry.NORMAL_RULES`,
-:data:`~lesioncurv.curvature.methods.WEIGHTINGS`), so a rule the engine adds is
-a configuration choice at once.
+The engine's tables of choices (:data:`NORMAL_RULES`, :data:`WEIGHTINGS`) and
+their one rule (:class:`CurvatureOptions`) live here, below the engine:
+:func:`~lesioncurv.curvature.curvatures` and
+:func:`~lesioncurv.curvature.mesh_geometry` check their keyword arguments with
+:func:`checked_options`, so a direct call and a configuration file obey the
+same rule (and a rule the engine adds is a configuration choice at once).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
-from lesioncurv.curvature.geometry import NORMAL_RULES
-from lesioncurv.curvature.methods import WEIGHTINGS
 from lesioncurv.options import Options, choice, integer
 
-__all__ = ["MAX_NORMAL_ITERATIONS", "CurvatureOptions"]
+__all__ = ["MAX_NORMAL_ITERATIONS", "NORMAL_RULES", "WEIGHTINGS", "CurvatureOptions"]
+
+#: Vertex-normal rules (paper Sec. 2.5; docs/methods.md, "Vertex normals and
+#: the normal/angle circularity").
+NORMAL_RULES = ("tip", "angle", "area", "max")
+
+#: Transfer weightings of Eq. 10 (docs/methods.md, "Transfer weights").
+WEIGHTINGS = ("paper", "area")
 
 #: Most re-averagings of the tip-angle normals (docs/methods.md, "Vertex
 #: normals and the normal/angle circularity"). Each is one more pass over the
@@ -44,3 +53,15 @@ class CurvatureOptions(Options):
         minimum=0,
         maximum=MAX_NORMAL_ITERATIONS,
     )
+
+
+def checked_options(call: str, **values: Any) -> CurvatureOptions:
+    """Return the :class:`CurvatureOptions` of an engine call's keyword arguments.
+
+    Raises
+    ------
+    lesioncurv.errors.ConfigError
+        (a ValueError) naming ``call`` (e.g. ``"curvatures()"``) and the key,
+        on a value the configuration would refuse too.
+    """
+    return CurvatureOptions.from_mapping(values, where=call)
