@@ -173,34 +173,110 @@ def _volume(shape: Shape, cells_per_radius: float = 14.0, radius: float = 1.0) -
     return float(shape.inside(grid).sum()) * step**3
 
 
-def _body(rel: dict[str, np.ndarray], scale: float, body_blend: float) -> SmoothUnion:
+@dataclass(frozen=True, eq=False)
+class _Body:
+    """A lesion's drawn body (shared by every class) in units of its radius R, and its pose."""
+
+    radius: float  # R in mm
+    ratio_ba: float
+    ratio_cb: float
+    axes: np.ndarray  # semi-axes of the unit-volume-sphere equivalent ellipsoid
+    broad_lobe_directions: np.ndarray
+    broad_lobe_radii: np.ndarray
+    broad_lobe_protrusion: np.ndarray
+    blend: float
+    rotation: np.ndarray
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator, cfg: CohortConfig) -> _Body:
+        """Return a body drawn from ``rng`` (the draws' order is the cohort's contract)."""
+        radius = _log_uniform(rng, cfg.radius)
+        ratio_ba, ratio_cb = (float(v) for v in _uniform(rng, cfg.axis_ratio, 2))
+        axes = np.array([1.0, ratio_ba, ratio_ba * ratio_cb])
+        axes /= np.cbrt(np.prod(axes))  # unit-volume-sphere equivalent ellipsoid
+        n_broad = _integers(rng, cfg.broad_lobes)
+        # keyword arguments are evaluated in order: the draws below keep theirs
+        return cls(
+            radius=radius,
+            ratio_ba=ratio_ba,
+            ratio_cb=ratio_cb,
+            axes=axes,
+            broad_lobe_directions=_directions(rng, n_broad),
+            broad_lobe_radii=_uniform(rng, cfg.broad_lobe_radius_rel, n_broad),
+            broad_lobe_protrusion=_uniform(rng, cfg.broad_lobe_protrusion, n_broad),
+            blend=float(_uniform(rng, cfg.body_blend_rel)),
+            rotation=random_rotation(rng),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class _Margin:
+    """A lesion's drawn margin: lobules (units of R) and spicules (mm); none for ``smooth``."""
+
+    lobule_directions: np.ndarray
+    lobule_radii: np.ndarray
+    lobule_protrusion: np.ndarray
+    lobule_blend: float  # units of R
+    spicule_directions: np.ndarray
+    spicule_lengths: np.ndarray
+    spicule_widths: np.ndarray
+    spicule_blend: float  # mm
+
+    @classmethod
+    def draw(cls, case_class: str, rng: np.random.Generator, cfg: CohortConfig) -> _Margin:
+        """Return the margin of ``case_class`` drawn from ``rng`` (in the cohort's order)."""
+        n_lobules = _integers(rng, cfg.lobules) if case_class == "lobulated" else 0
+        lobule_directions = _directions(rng, n_lobules)
+        lobule_radii = _uniform(rng, cfg.lobule_radius_rel, n_lobules)
+        lobule_protrusion = _uniform(rng, cfg.lobule_protrusion, n_lobules)
+        lobule_blend = float(_uniform(rng, cfg.lobule_blend_rel)) if n_lobules else 0.0
+        n_spicules = _integers(rng, cfg.spicules) if case_class == "spiculated" else 0
+        return cls(
+            lobule_directions=lobule_directions,
+            lobule_radii=lobule_radii,
+            lobule_protrusion=lobule_protrusion,
+            lobule_blend=lobule_blend,
+            spicule_directions=_directions(rng, n_spicules),
+            spicule_lengths=_uniform(rng, cfg.spicule_length, n_spicules),
+            spicule_widths=_uniform(rng, cfg.spicule_width, n_spicules),
+            spicule_blend=float(_uniform(rng, cfg.spicule_blend)) if n_spicules else 0.0,
+        )
+
+    @property
+    def n_lobules(self) -> int:
+        return int(self.lobule_radii.size)
+
+    @property
+    def n_spicules(self) -> int:
+        return int(self.spicule_lengths.size)
+
+
+def _body_shape(body: _Body, scale: float) -> SmoothUnion:
     """Return the body (ellipsoid + broad lobes) at ``scale`` mm per unit of R."""
-    axes = rel["axes"] * scale
+    axes = body.axes * scale
     parts: list[Shape] = [Ellipsoid((float(axes[0]), float(axes[1]), float(axes[2])))]
-    if rel["broad_lobe_radii"].size:
+    if body.broad_lobe_radii.size:
         parts += _lobes(
             axes,
-            rel["broad_lobe_directions"],
-            rel["broad_lobe_radii"] * scale,
-            rel["broad_lobe_protrusion"],
+            body.broad_lobe_directions,
+            body.broad_lobe_radii * scale,
+            body.broad_lobe_protrusion,
         )
-    return SmoothUnion(parts=tuple(parts), blend=body_blend * scale)
+    return SmoothUnion(parts=tuple(parts), blend=body.blend * scale)
 
 
-def _body_and_lobules(
-    rel: dict[str, np.ndarray], scale: float, body_blend: float, lobule_blend: float
-) -> SmoothUnion:
+def _body_and_lobules(body: _Body, margin: _Margin, scale: float) -> SmoothUnion:
     """Return the non-spicule part: the body, with lobules blended on when present."""
-    body = _body(rel, scale, body_blend)
-    if not rel["lobule_radii"].size:
-        return body
+    core = _body_shape(body, scale)
+    if not margin.lobule_radii.size:
+        return core
     lobules = _lobes(
-        rel["axes"] * scale,
-        rel["lobule_directions"],
-        rel["lobule_radii"] * scale,
-        rel["lobule_protrusion"],
+        body.axes * scale,
+        margin.lobule_directions,
+        margin.lobule_radii * scale,
+        margin.lobule_protrusion,
     )
-    return SmoothUnion(parts=(body, *lobules), blend=lobule_blend * scale)
+    return SmoothUnion(parts=(core, *lobules), blend=margin.lobule_blend * scale)
 
 
 def draw_lesion(
@@ -222,78 +298,71 @@ def draw_lesion(
     class.
     """
     cfg = config or CohortConfig()
-    if case_class not in CLASSES:
-        raise ValueError(f"unknown lesion class {case_class!r}; choose from {CLASSES}")
-    # Body (same draws for every class).
-    radius = _log_uniform(rng, cfg.radius)
-    ratio_ba, ratio_cb = (float(v) for v in _uniform(rng, cfg.axis_ratio, 2))
-    axes_rel = np.array([1.0, ratio_ba, ratio_ba * ratio_cb])
-    axes_rel /= np.cbrt(np.prod(axes_rel))  # unit-volume-sphere equivalent ellipsoid
-    n_broad = _integers(rng, cfg.broad_lobes)
-    rel: dict[str, np.ndarray] = {
-        "axes": axes_rel,
-        "broad_lobe_directions": _directions(rng, n_broad),
-        "broad_lobe_radii": _uniform(rng, cfg.broad_lobe_radius_rel, n_broad),
-        "broad_lobe_protrusion": _uniform(rng, cfg.broad_lobe_protrusion, n_broad),
-    }
-    body_blend_rel = float(_uniform(rng, cfg.body_blend_rel))
-    rotation = random_rotation(rng)
-    # Margin.
-    margin_draws = rng if margin_rng is None else margin_rng
-    n_lobules = _integers(margin_draws, cfg.lobules) if case_class == "lobulated" else 0
-    rel["lobule_directions"] = _directions(margin_draws, n_lobules)
-    rel["lobule_radii"] = _uniform(margin_draws, cfg.lobule_radius_rel, n_lobules)
-    rel["lobule_protrusion"] = _uniform(margin_draws, cfg.lobule_protrusion, n_lobules)
-    lobule_blend_rel = float(_uniform(margin_draws, cfg.lobule_blend_rel)) if n_lobules else 0.0
-    n_spicules = _integers(margin_draws, cfg.spicules) if case_class == "spiculated" else 0
-    spicule_directions = _directions(margin_draws, n_spicules)
-    spicule_lengths = _uniform(margin_draws, cfg.spicule_length, n_spicules)
-    spicule_widths = _uniform(margin_draws, cfg.spicule_width, n_spicules)
-    spicule_blend = float(_uniform(margin_draws, cfg.spicule_blend)) if n_spicules else 0.0
-
-    unit = _body_and_lobules(rel, 1.0, body_blend_rel, lobule_blend_rel)
-    scale = radius * np.cbrt((4.0 / 3.0 * np.pi) / _volume(unit))
-    core = _body_and_lobules(rel, scale, body_blend_rel, lobule_blend_rel)
-    if n_spicules:
+    _check_classes([case_class])
+    body = _Body.draw(rng, cfg)
+    margin = _Margin.draw(case_class, rng if margin_rng is None else margin_rng, cfg)
+    unit = _body_and_lobules(body, margin, 1.0)
+    scale = body.radius * np.cbrt((4.0 / 3.0 * np.pi) / _volume(unit))
+    core = _body_and_lobules(body, margin, scale)
+    if margin.n_spicules:
         needles = spicule_needles(
-            rel["axes"] * scale, spicule_directions, spicule_lengths, spicule_widths
+            body.axes * scale, margin.spicule_directions, margin.spicule_lengths,
+            margin.spicule_widths,
+        )  # fmt: skip
+        lesion = SmoothUnion(
+            parts=(core, *needles), blend=margin.spicule_blend, rotation=body.rotation
         )
-        lesion = SmoothUnion(parts=(core, *needles), blend=spicule_blend, rotation=rotation)
     else:
-        lesion = SmoothUnion(parts=core.parts, blend=core.blend, rotation=rotation)
-    quaternion = _quaternion(rotation)
-    params: dict[str, float | int | str] = {
-        "radius_mm": radius,
-        "semi_axis_a_mm": float(rel["axes"][0] * scale),
-        "semi_axis_b_mm": float(rel["axes"][1] * scale),
-        "semi_axis_c_mm": float(rel["axes"][2] * scale),
-        "axis_ratio_ba": ratio_ba,
-        "axis_ratio_cb": ratio_cb,
-        "n_broad_lobes": n_broad,
-        "n_lobules": n_lobules,
+        lesion = SmoothUnion(parts=core.parts, blend=core.blend, rotation=body.rotation)
+    return lesion, _scalar_parameters(body, margin, scale), _array_parameters(body, margin, scale)
+
+
+def _scalar_parameters(body: _Body, margin: _Margin, scale: float) -> dict[str, float | int | str]:
+    """Return a lesion's drawn parameters as the scalar columns of ``cases.csv``."""
+    quaternion = _quaternion(body.rotation)
+    n_spicules = margin.n_spicules
+    return {
+        "radius_mm": body.radius,
+        "semi_axis_a_mm": float(body.axes[0] * scale),
+        "semi_axis_b_mm": float(body.axes[1] * scale),
+        "semi_axis_c_mm": float(body.axes[2] * scale),
+        "axis_ratio_ba": body.ratio_ba,
+        "axis_ratio_cb": body.ratio_cb,
+        "n_broad_lobes": int(body.broad_lobe_radii.size),
+        "n_lobules": margin.n_lobules,
         "n_spicules": n_spicules,
-        "spicule_length_mean_mm": float(spicule_lengths.mean()) if n_spicules else 0.0,
-        "spicule_width_mean_mm": float(spicule_widths.mean()) if n_spicules else 0.0,
-        "body_blend_mm": body_blend_rel * scale,
-        "lobule_blend_mm": lobule_blend_rel * scale,
-        "spicule_blend_mm": spicule_blend,
+        "spicule_length_mean_mm": float(margin.spicule_lengths.mean()) if n_spicules else 0.0,
+        "spicule_width_mean_mm": float(margin.spicule_widths.mean()) if n_spicules else 0.0,
+        "body_blend_mm": body.blend * scale,
+        "lobule_blend_mm": margin.lobule_blend * scale,
+        "spicule_blend_mm": margin.spicule_blend,
         "rotation_w": quaternion[0],
         "rotation_x": quaternion[1],
         "rotation_y": quaternion[2],
         "rotation_z": quaternion[3],
     }
-    arrays = {
-        "rotation": rotation.tolist(),
-        "semi_axes_mm": [list(map(float, rel["axes"] * scale))],
-        "broad_lobe_directions": rel["broad_lobe_directions"].tolist(),
-        "broad_lobe_radii_mm": [list(map(float, rel["broad_lobe_radii"] * scale))],
-        "lobule_directions": rel["lobule_directions"].tolist(),
-        "lobule_radii_mm": [list(map(float, rel["lobule_radii"] * scale))],
-        "spicule_directions": spicule_directions.tolist(),
-        "spicule_lengths_mm": [list(map(float, spicule_lengths))],
-        "spicule_widths_mm": [list(map(float, spicule_widths))],
+
+
+def _array_parameters(body: _Body, margin: _Margin, scale: float) -> dict[str, list[list[float]]]:
+    """Return the arrays that rebuild a lesion's shape (directions, radii, rotation), in mm."""
+    return {
+        "rotation": body.rotation.tolist(),
+        "semi_axes_mm": [list(map(float, body.axes * scale))],
+        "broad_lobe_directions": body.broad_lobe_directions.tolist(),
+        "broad_lobe_radii_mm": [list(map(float, body.broad_lobe_radii * scale))],
+        "lobule_directions": margin.lobule_directions.tolist(),
+        "lobule_radii_mm": [list(map(float, margin.lobule_radii * scale))],
+        "spicule_directions": margin.spicule_directions.tolist(),
+        "spicule_lengths_mm": [list(map(float, margin.spicule_lengths))],
+        "spicule_widths_mm": [list(map(float, margin.spicule_widths))],
     }
-    return lesion, params, arrays
+
+
+def _check_classes(classes: Sequence[str]) -> None:
+    """Raise ValueError naming the first of ``classes`` that is not in :data:`CLASSES`."""
+    unknown = [c for c in classes if c not in CLASSES]
+    if unknown:
+        raise ValueError(f"unknown lesion class {unknown[0]!r}; choose from {CLASSES}")
 
 
 def _quaternion(rotation: np.ndarray) -> list[float]:
@@ -388,12 +457,37 @@ def generate_case(
         the shape).
     """
     cfg = config or CohortConfig()
-    class_index = CLASSES.index(case_class) if case_class in CLASSES else -1
-    if class_index < 0:
-        raise ValueError(f"unknown lesion class {case_class!r}; choose from {CLASSES}")
-    rng = np.random.default_rng([int(seed), 1 + class_index, int(number)])
+    _check_classes([case_class])
+    rng = np.random.default_rng([int(seed), 1 + CLASSES.index(case_class), int(number)])
     shared = np.random.default_rng([int(seed), int(number)]) if cfg.paired else rng
     lesion, params, arrays = draw_lesion(case_class, shared, margin_rng=rng, config=cfg)
+    case_id = f"{case_class}_{int(number):03d}"
+    mask, image, acquisition = _segmented_case(lesion, case_id, rng, shared, cfg)
+    params.update(acquisition)
+    return CohortCase(
+        case_id=case_id,
+        case_class=case_class,
+        mask=mask,
+        image=image,
+        shape=lesion,
+        params=params,
+        arrays=arrays,
+    )
+
+
+def _segmented_case(
+    lesion: Shape,
+    case_id: str,
+    rng: np.random.Generator,
+    shared: np.random.Generator,
+    cfg: CohortConfig,
+) -> tuple[Mask, np.ndarray, dict[str, float | int | str]]:
+    """Return a lesion's mask as a segmentation gives it, its synthetic image and the
+    acquisition's drawn parameters.
+
+    The grid (spacing, offset) comes from ``shared``; the segmentation noise (jittered
+    margin, largest component kept, end slices changed) and the image from ``rng``.
+    """
     in_plane = round(float(_uniform(shared, cfg.in_plane_spacing)), 4)
     slice_thickness = round(float(_uniform(shared, cfg.slice_spacing)), 3)
     spacing = np.array([in_plane, in_plane, slice_thickness])
@@ -408,7 +502,6 @@ def generate_case(
     )
     p = cfg.end_slice_probability
     changes = rng.choice([-1, 0, 1], size=2, p=[p, 1 - 2 * p, p])
-    case_id = f"{case_class}_{int(number):03d}"
     rendered = render_mask(jittered, spacing=spacing, offset=offset, margin=3)
     inside = _largest_component(rendered.labels > 0)
     inside, applied = _change_end_slices(inside, (int(changes[0]), int(changes[1])))
@@ -416,7 +509,9 @@ def generate_case(
     mask = Mask(
         labels=inside.astype(np.uint8), affine=rendered.affine, source=f"<cohort {case_id}>"
     )
-    params.update(
+    return (
+        mask,
+        image,
         {
             "spacing_x_mm": in_plane,
             "spacing_y_mm": in_plane,
@@ -430,16 +525,7 @@ def generate_case(
             "voxels": int(inside.sum()),
             "mask_volume_mm3": float(inside.sum() * rendered.voxel_volume),
             **image_params,
-        }
-    )
-    return CohortCase(
-        case_id=case_id,
-        case_class=case_class,
-        mask=mask,
-        image=image,
-        shape=lesion,
-        params=params,
-        arrays=arrays,
+        },
     )
 
 
@@ -451,9 +537,7 @@ def cohort_cases(
     config: CohortConfig | None = None,
 ) -> Iterator[CohortCase]:
     """Return an iterator over the cohort's cases, class by class (see :func:`generate_case`)."""
-    unknown = [c for c in classes if c not in CLASSES]
-    if unknown:
-        raise ValueError(f"unknown lesion class {unknown[0]!r}; choose from {CLASSES}")
+    _check_classes(classes)
     return (
         generate_case(case_class, number, seed=seed, config=config)
         for case_class in classes
@@ -503,45 +587,49 @@ def write_cohort(
     folder.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, object]] = []
     for case in cohort_cases(n_per_class=n_per_class, classes=classes, seed=seed, config=cfg):
-        mask_rel = Path("masks") / f"{case.case_id}_mask.nii.gz"
-        write_nifti(case.mask, folder / mask_rel)
-        image_rel = ""
-        if images:
-            image_rel = str(Path("images") / f"{case.case_id}_image.nii.gz")
-            write_volume(case.image, case.mask.affine, folder / image_rel)
-        params_path = folder / "params" / f"{case.case_id}.json"
-        params_path.parent.mkdir(parents=True, exist_ok=True)
-        params_path.write_text(
-            json.dumps(
-                {"case_id": case.case_id, "class": case.case_class, **case.params, **case.arrays},
-                indent=1,
-            )
-            + "\n"
+        files = _write_case_files(folder, case.case_id, case.mask, case.image if images else None)
+        _write_json(
+            folder / "params" / f"{case.case_id}.json",
+            {"case_id": case.case_id, "class": case.case_class, **case.params, **case.arrays},
         )
         rows.append(
             {
-                "Image": image_rel,
-                "Mask": str(mask_rel),
-                "Label": 1,
+                **files,
                 "class": case.case_class,
                 "class_index": list(classes).index(case.case_class),
                 "case_id": case.case_id,
                 **case.params,
             }
         )
-    (folder / "cohort.json").write_text(
-        json.dumps(
-            {
-                "seed": int(seed),
-                "n_per_class": int(n_per_class),
-                "classes": list(classes),
-                "config": asdict(cfg),
-            },
-            indent=1,
-        )
-        + "\n"
+    _write_json(
+        folder / "cohort.json",
+        {
+            "seed": int(seed),
+            "n_per_class": int(n_per_class),
+            "classes": list(classes),
+            "config": asdict(cfg),
+        },
     )
     return _write_rows(folder / "cases.csv", rows)
+
+
+def _write_case_files(
+    folder: Path, case_id: str, mask: Mask, image: np.ndarray | None
+) -> dict[str, object]:
+    """Write a case's mask (and image, unless None) under ``folder``; return the
+    ``Image``, ``Mask`` and ``Label`` cells of its ``cases.csv`` row (paths relative)."""
+    mask_rel = Path("masks") / f"{case_id}_mask.nii.gz"
+    write_nifti(mask, folder / mask_rel)
+    image_rel = ""
+    if image is not None:
+        image_rel = str(Path("images") / f"{case_id}_image.nii.gz")
+        write_volume(image, mask.affine, folder / image_rel)
+    return {"Image": image_rel, "Mask": str(mask_rel), "Label": 1}
+
+
+def _write_json(path: Path, data: dict[str, object]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=1) + "\n")
 
 
 SAMPLINGS: tuple[tuple[float, float, float], ...] = (
@@ -590,56 +678,76 @@ def write_sampling_study(
         ``offset_{i,j,k}`` and the lesion's drawn parameters.
     """
     cfg = config or CohortConfig()
-    unknown = [c for c in classes if c not in CLASSES]
-    if unknown:
-        raise ValueError(f"unknown lesion class {unknown[0]!r}; choose from {CLASSES}")
+    _check_classes(classes)
     folder = Path(out_dir)
     folder.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, object]] = []
     for case_class in classes:
-        class_index = CLASSES.index(case_class)
         for number in range(int(n_per_class)):
-            rng = np.random.default_rng([int(seed), 1 + class_index, int(number)])
-            shared = np.random.default_rng([int(seed), int(number)]) if cfg.paired else rng
-            lesion, params, _ = draw_lesion(case_class, shared, margin_rng=rng, config=cfg)
-            poses = np.random.default_rng([int(seed), 1 + class_index, int(number), 1])
-            lesion_id = f"{case_class}_{int(number):03d}"
-            for o in range(int(n_orientations)):
-                turn = np.eye(3) if o == 0 else random_rotation(poses)
-                posed = replace(lesion, rotation=turn @ lesion.rotation)
-                for si, spacing in enumerate(spacings):
-                    offset = poses.uniform(0.0, 1.0, 3)
-                    case_id = f"{lesion_id}_s{si}_o{o}"
-                    mask = render_mask(
-                        posed, spacing=spacing, offset=offset, source=f"<sampling {case_id}>"
-                    )
-                    mask_rel = Path("masks") / f"{case_id}_mask.nii.gz"
-                    write_nifti(mask, folder / mask_rel)
-                    image_rel = ""
-                    if images:
-                        image, _ = _synthetic_image(
-                            mask.labels > 0, np.asarray(spacing, float), poses, cfg
-                        )
-                        image_rel = str(Path("images") / f"{case_id}_image.nii.gz")
-                        write_volume(image, mask.affine, folder / image_rel)
-                    rows.append(
-                        {
-                            "Image": image_rel,
-                            "Mask": str(mask_rel),
-                            "Label": 1,
-                            "class": case_class,
-                            "class_index": list(classes).index(case_class),
-                            "case_id": case_id,
-                            "lesion_id": lesion_id,
-                            "sampling_index": si,
-                            "orientation_index": o,
-                            "spacing_x_mm": float(spacing[0]),
-                            "spacing_y_mm": float(spacing[1]),
-                            "spacing_z_mm": float(spacing[2]),
-                            "offset_i": float(offset[0]),
-                            "offset_j": float(offset[1]),
-                            "offset_k": float(offset[2]),
-                            **params,
-                        }
-                    )
+            rows += _write_sampled_lesion(
+                folder,
+                case_class,
+                number,
+                seed=seed,
+                spacings=spacings,
+                n_orientations=n_orientations,
+                config=cfg,
+                images=images,
+                class_index=list(classes).index(case_class),
+            )
     return _write_rows(folder / "cases.csv", rows)
+
+
+def _write_sampled_lesion(
+    folder: Path,
+    case_class: str,
+    number: int,
+    *,
+    seed: int,
+    spacings: Sequence[Sequence[float]],
+    n_orientations: int,
+    config: CohortConfig,
+    images: bool,
+    class_index: int,
+) -> list[dict[str, object]]:
+    """Write lesion ``number`` of ``case_class`` at every pose and spacing of
+    :func:`write_sampling_study`; return its ``cases.csv`` rows (``class_index``: the
+    class's position in the study's classes)."""
+    rng = np.random.default_rng([int(seed), 1 + CLASSES.index(case_class), int(number)])
+    shared = np.random.default_rng([int(seed), int(number)]) if config.paired else rng
+    lesion, params, _ = draw_lesion(case_class, shared, margin_rng=rng, config=config)
+    # poses, offsets and images draw from a stream of their own, after the lesion's
+    poses = np.random.default_rng([int(seed), 1 + CLASSES.index(case_class), int(number), 1])
+    lesion_id = f"{case_class}_{int(number):03d}"
+    rows: list[dict[str, object]] = []
+    for o in range(int(n_orientations)):
+        turn = np.eye(3) if o == 0 else random_rotation(poses)
+        posed = replace(lesion, rotation=turn @ lesion.rotation)
+        for si, spacing in enumerate(spacings):
+            offset = poses.uniform(0.0, 1.0, 3)
+            case_id = f"{lesion_id}_s{si}_o{o}"
+            source = f"<sampling {case_id}>"
+            mask = render_mask(posed, spacing=spacing, offset=offset, source=source)
+            image = None
+            if images:
+                voxels = np.asarray(spacing, float)
+                image, _ = _synthetic_image(mask.labels > 0, voxels, poses, config)
+            rows.append(
+                {
+                    **_write_case_files(folder, case_id, mask, image),
+                    "class": case_class,
+                    "class_index": class_index,
+                    "case_id": case_id,
+                    "lesion_id": lesion_id,
+                    "sampling_index": si,
+                    "orientation_index": o,
+                    "spacing_x_mm": float(spacing[0]),
+                    "spacing_y_mm": float(spacing[1]),
+                    "spacing_z_mm": float(spacing[2]),
+                    "offset_i": float(offset[0]),
+                    "offset_j": float(offset[1]),
+                    "offset_k": float(offset[2]),
+                    **params,
+                }
+            )
+    return rows
