@@ -243,25 +243,49 @@ def bench_size(n_faces: int, args: argparse.Namespace) -> None:
         lambda: curvatures(v, f), args.runs
     )
     ours = rows["curvatures(...) all methods + directions"]
-    reference = None
-    headline = None
+    reference, headline = time_vtk(v, f, args.runs, rows)
+    time_other_libraries(v, f, args, rows)
+    width = max(len(k) for k in rows)
+    print(f"  {'':{width}}   wall [s]    cpu [s]  wall/VTK  wall/ours")
+    for name, (wall, cpu) in rows.items():
+        vs_vtk = f"{wall / reference[0]:8.2f}" if reference else "       -"
+        print(f"  {name:{width}}   {wall:8.4f}  {cpu:8.4f}  {vs_vtk}  {wall / ours[0]:8.2f}")
+    if headline:
+        print_interleaved(headline, args.runs)
+    if not args.no_memory:
+        print_peak_memory(n_faces)
+
+
+def time_vtk(
+    v: np.ndarray, f: np.ndarray, runs: int, rows: dict[str, tuple[float, float]]
+) -> tuple[tuple[float, float] | None, dict | None]:
+    """Add VTK's row to ``rows``; return its (wall, cpu) and the interleaved runs of the engine
+    as installed, on one thread and VTK (both None without vtk)."""
     installed = f"installed, {geometry.get_num_threads()} thr"
-    if m < geometry.SPLIT_MIN_FACES:
+    if len(f) < geometry.SPLIT_MIN_FACES:
         installed += " (1 used)"
     try:
         poly = vtk_polydata(v, f)
-        reference = median_time(lambda: vtk_mean_gaussian(poly), args.runs)
-        rows["VTK vtkCurvatures mean + Gaussian"] = reference
-        headline = interleaved(
-            {
-                installed: lambda: curvatures(v, f),
-                "1 thread": on_threads(1, lambda: curvatures(v, f)),
-                "VTK mean + Gaussian": lambda: vtk_mean_gaussian(poly),
-            },
-            args.runs,
-        )
     except ImportError:
         print("  (vtk not installed)")
+        return None, None
+    reference = median_time(lambda: vtk_mean_gaussian(poly), runs)
+    rows["VTK vtkCurvatures mean + Gaussian"] = reference
+    headline = interleaved(
+        {
+            installed: lambda: curvatures(v, f),
+            "1 thread": on_threads(1, lambda: curvatures(v, f)),
+            "VTK mean + Gaussian": lambda: vtk_mean_gaussian(poly),
+        },
+        runs,
+    )
+    return reference, headline
+
+
+def time_other_libraries(
+    v: np.ndarray, f: np.ndarray, args: argparse.Namespace, rows: dict[str, tuple[float, float]]
+) -> None:
+    """Add the rows of libigl and (up to ``--trimesh-max`` faces) trimesh, where installed."""
     try:
         import igl
 
@@ -273,50 +297,51 @@ def bench_size(n_faces: int, args: argparse.Namespace) -> None:
         )
     except ImportError:
         print("  (libigl not installed)")
-    if m <= args.trimesh_max:
-        try:
-            import trimesh
-            from trimesh.curvature import discrete_mean_curvature_measure
+    if len(f) > args.trimesh_max:
+        return
+    try:  # the ball measure imports rtree on its first call
+        import trimesh
+        from trimesh.curvature import discrete_mean_curvature_measure
 
-            mesh = trimesh.Trimesh(v, f, process=False)
-            radius = float(np.sqrt(mesh.area / m) * 2.0)
-            rows["trimesh discrete_mean_curvature_measure"] = median_time(
-                lambda: discrete_mean_curvature_measure(mesh, mesh.vertices, radius),
-                args.runs,
-            )
-        except ImportError:
-            print("  (trimesh not installed)")
-    width = max(len(k) for k in rows)
-    print(f"  {'':{width}}   wall [s]    cpu [s]  wall/VTK  wall/ours")
-    for name, (wall, cpu) in rows.items():
-        vs_vtk = f"{wall / reference[0]:8.2f}" if reference else "       -"
-        print(f"  {name:{width}}   {wall:8.4f}  {cpu:8.4f}  {vs_vtk}  {wall / ours[0]:8.2f}")
-    if headline:
-        med = statistics.median
-        print(f"  --> interleaved, {args.runs} runs each (min / median), ratio to VTK of its set:")
-        for runs in (headline,):
-            vtk_walls, vtk_cpus = list(runs.values())[-1]
-            for label, (walls, cpus) in runs.items():
-                print(
-                    f"      {label:22s} wall {min(walls):.4f} / {med(walls):.4f} s"
-                    f"  cpu {min(cpus):.4f} / {med(cpus):.4f} s  ratio:"
-                    f" wall {min(walls) / min(vtk_walls):.2f} / {med(walls) / med(vtk_walls):.2f},"
-                    f" cpu {min(cpus) / min(vtk_cpus):.2f} / {med(cpus) / med(vtk_cpus):.2f}"
-                )
-    if not args.no_memory:
-        out = subprocess.run(
-            [sys.executable, __file__, "--memory-child", str(n_faces)],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.split()
-        rise, kept, reset, mm = (int(x) for x in out)
-        note = "" if reset else " (VmHWM not resettable: upper bound)"
-        print(
-            f"  peak extra memory of curvatures(): {rise / mm:.0f} B/face"
-            f" (result arrays {kept / mm:.0f} B/face){note}"
+        mesh = trimesh.Trimesh(v, f, process=False)
+        radius = float(np.sqrt(mesh.area / len(f)) * 2.0)
+        rows["trimesh discrete_mean_curvature_measure"] = median_time(
+            lambda: discrete_mean_curvature_measure(mesh, mesh.vertices, radius),
+            args.runs,
         )
+    except ImportError:
+        print("  (trimesh not installed)")
+
+
+def print_interleaved(headline: dict, runs: int) -> None:
+    """Print the interleaved runs' min / median times and their ratios to VTK's runs."""
+    med = statistics.median
+    print(f"  --> interleaved, {runs} runs each (min / median), ratio to VTK of its set:")
+    vtk_walls, vtk_cpus = list(headline.values())[-1]
+    for label, (walls, cpus) in headline.items():
+        print(
+            f"      {label:22s} wall {min(walls):.4f} / {med(walls):.4f} s"
+            f"  cpu {min(cpus):.4f} / {med(cpus):.4f} s  ratio:"
+            f" wall {min(walls) / min(vtk_walls):.2f} / {med(walls) / med(vtk_walls):.2f},"
+            f" cpu {min(cpus) / min(vtk_cpus):.2f} / {med(cpus) / med(vtk_cpus):.2f}"
+        )
+
+
+def print_peak_memory(n_faces: int) -> None:
+    """Print the peak extra memory of one curvatures() call, measured in a fresh process."""
+    out = subprocess.run(
+        [sys.executable, __file__, "--memory-child", str(n_faces)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    rise, kept, reset, mm = (int(x) for x in out)
+    note = "" if reset else " (VmHWM not resettable: upper bound)"
+    print(
+        f"  peak extra memory of curvatures(): {rise / mm:.0f} B/face"
+        f" (result arrays {kept / mm:.0f} B/face){note}"
+    )
 
 
 if __name__ == "__main__":
