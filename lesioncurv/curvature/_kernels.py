@@ -632,7 +632,9 @@ def vertex_directions(start, corner, vdir, phi, degen, vn, lo, hi, out):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def dihedral_arguments(V, fn, degen, start, corner, dest, source, lo, hi, y, x, length):
+# C901 allowed (a numba kernel): one loop nest over each vertex's corner slots whose branches
+# are the edge tests of docs/methods.md ("The six methods", 5), kept as one compiled hot loop
+def dihedral_arguments(V, fn, degen, start, corner, dest, source, lo, hi, y, x, length):  # noqa: C901
     """Arguments ``(y, x)`` of the dihedral angle ``β = atan2(y, x)`` of the half-edge of
     every corner slot of the vertices lo:hi, and the edge length, written at
     ``slot − start[lo]`` (block buffers).
