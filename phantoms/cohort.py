@@ -43,6 +43,7 @@ import os
 from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from scipy import ndimage
@@ -154,14 +155,36 @@ def _surface_points(axes: np.ndarray, directions: np.ndarray) -> np.ndarray:
     return directions / np.sqrt(np.sum((directions / axes) ** 2, axis=1))[:, None]
 
 
-def _lobes(
-    axes: np.ndarray, directions: np.ndarray, radii: np.ndarray, protrusion: np.ndarray
-) -> list[Shape]:
-    surface = _surface_points(axes, directions)
-    normals = surface / axes**2
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    centres = surface + normals * ((protrusion - 1.0) * radii)[:, None]
-    return [Sphere(float(r), centre=c) for r, c in zip(radii, centres, strict=True)]
+class _Lobes(NamedTuple):
+    """Spherical lobes on a body's surface: unit directions, radii (units of R) and how far
+    each protrudes (a fraction of its radius)."""
+
+    directions: np.ndarray
+    radii: np.ndarray
+    protrusion: np.ndarray
+
+    @classmethod
+    def draw(
+        cls,
+        rng: np.random.Generator,
+        n: int,
+        radius_rel: tuple[float, float],
+        protrusion: tuple[float, float],
+    ) -> _Lobes:
+        """Return ``n`` lobes drawn from ``rng`` (directions, then radii, then protrusions)."""
+        directions = _directions(rng, n)
+        radii = _uniform(rng, radius_rel, n)
+        return cls(directions, radii, _uniform(rng, protrusion, n))
+
+    def shapes(self, axes: np.ndarray, scale: float) -> list[Shape]:
+        """Return the lobes as spheres on the ellipsoid of semi-axes ``axes`` (mm), with
+        ``scale`` mm per unit of R."""
+        radii = self.radii * scale
+        surface = _surface_points(axes, self.directions)
+        normals = surface / axes**2
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        centres = surface + normals * ((self.protrusion - 1.0) * radii)[:, None]
+        return [Sphere(float(r), centre=c) for r, c in zip(radii, centres, strict=True)]
 
 
 def _volume(shape: Shape, cells_per_radius: float = 14.0, radius: float = 1.0) -> float:
@@ -181,9 +204,7 @@ class _Body:
     ratio_ba: float
     ratio_cb: float
     axes: np.ndarray  # semi-axes of the unit-volume-sphere equivalent ellipsoid
-    broad_lobe_directions: np.ndarray
-    broad_lobe_radii: np.ndarray
-    broad_lobe_protrusion: np.ndarray
+    broad_lobes: _Lobes
     blend: float
     rotation: np.ndarray
 
@@ -195,27 +216,24 @@ class _Body:
         axes = np.array([1.0, ratio_ba, ratio_ba * ratio_cb])
         axes /= np.cbrt(np.prod(axes))  # unit-volume-sphere equivalent ellipsoid
         n_broad = _integers(rng, cfg.broad_lobes)
-        # keyword arguments are evaluated in order: the draws below keep theirs
-        return cls(
-            radius=radius,
-            ratio_ba=ratio_ba,
-            ratio_cb=ratio_cb,
-            axes=axes,
-            broad_lobe_directions=_directions(rng, n_broad),
-            broad_lobe_radii=_uniform(rng, cfg.broad_lobe_radius_rel, n_broad),
-            broad_lobe_protrusion=_uniform(rng, cfg.broad_lobe_protrusion, n_broad),
-            blend=float(_uniform(rng, cfg.body_blend_rel)),
-            rotation=random_rotation(rng),
-        )
+        lobes = _Lobes.draw(rng, n_broad, cfg.broad_lobe_radius_rel, cfg.broad_lobe_protrusion)
+        blend = float(_uniform(rng, cfg.body_blend_rel))
+        return cls(radius, ratio_ba, ratio_cb, axes, lobes, blend, random_rotation(rng))
+
+    def shape(self, scale: float) -> SmoothUnion:
+        """Return the body (ellipsoid + broad lobes) at ``scale`` mm per unit of R."""
+        axes = self.axes * scale
+        parts: list[Shape] = [Ellipsoid((float(axes[0]), float(axes[1]), float(axes[2])))]
+        if self.broad_lobes.radii.size:
+            parts += self.broad_lobes.shapes(axes, scale)
+        return SmoothUnion(parts=tuple(parts), blend=self.blend * scale)
 
 
 @dataclass(frozen=True, eq=False)
 class _Margin:
     """A lesion's drawn margin: lobules (units of R) and spicules (mm); none for ``smooth``."""
 
-    lobule_directions: np.ndarray
-    lobule_radii: np.ndarray
-    lobule_protrusion: np.ndarray
+    lobules: _Lobes
     lobule_blend: float  # units of R
     spicule_directions: np.ndarray
     spicule_lengths: np.ndarray
@@ -226,56 +244,26 @@ class _Margin:
     def draw(cls, case_class: str, rng: np.random.Generator, cfg: CohortConfig) -> _Margin:
         """Return the margin of ``case_class`` drawn from ``rng`` (in the cohort's order)."""
         n_lobules = _integers(rng, cfg.lobules) if case_class == "lobulated" else 0
-        lobule_directions = _directions(rng, n_lobules)
-        lobule_radii = _uniform(rng, cfg.lobule_radius_rel, n_lobules)
-        lobule_protrusion = _uniform(rng, cfg.lobule_protrusion, n_lobules)
+        lobules = _Lobes.draw(rng, n_lobules, cfg.lobule_radius_rel, cfg.lobule_protrusion)
         lobule_blend = float(_uniform(rng, cfg.lobule_blend_rel)) if n_lobules else 0.0
         n_spicules = _integers(rng, cfg.spicules) if case_class == "spiculated" else 0
-        return cls(
-            lobule_directions=lobule_directions,
-            lobule_radii=lobule_radii,
-            lobule_protrusion=lobule_protrusion,
-            lobule_blend=lobule_blend,
-            spicule_directions=_directions(rng, n_spicules),
-            spicule_lengths=_uniform(rng, cfg.spicule_length, n_spicules),
-            spicule_widths=_uniform(rng, cfg.spicule_width, n_spicules),
-            spicule_blend=float(_uniform(rng, cfg.spicule_blend)) if n_spicules else 0.0,
-        )
-
-    @property
-    def n_lobules(self) -> int:
-        return int(self.lobule_radii.size)
+        directions = _directions(rng, n_spicules)
+        lengths = _uniform(rng, cfg.spicule_length, n_spicules)
+        widths = _uniform(rng, cfg.spicule_width, n_spicules)
+        blend = float(_uniform(rng, cfg.spicule_blend)) if n_spicules else 0.0
+        return cls(lobules, lobule_blend, directions, lengths, widths, blend)
 
     @property
     def n_spicules(self) -> int:
         return int(self.spicule_lengths.size)
 
 
-def _body_shape(body: _Body, scale: float) -> SmoothUnion:
-    """Return the body (ellipsoid + broad lobes) at ``scale`` mm per unit of R."""
-    axes = body.axes * scale
-    parts: list[Shape] = [Ellipsoid((float(axes[0]), float(axes[1]), float(axes[2])))]
-    if body.broad_lobe_radii.size:
-        parts += _lobes(
-            axes,
-            body.broad_lobe_directions,
-            body.broad_lobe_radii * scale,
-            body.broad_lobe_protrusion,
-        )
-    return SmoothUnion(parts=tuple(parts), blend=body.blend * scale)
-
-
 def _body_and_lobules(body: _Body, margin: _Margin, scale: float) -> SmoothUnion:
     """Return the non-spicule part: the body, with lobules blended on when present."""
-    core = _body_shape(body, scale)
-    if not margin.lobule_radii.size:
+    core = body.shape(scale)
+    if not margin.lobules.radii.size:
         return core
-    lobules = _lobes(
-        body.axes * scale,
-        margin.lobule_directions,
-        margin.lobule_radii * scale,
-        margin.lobule_protrusion,
-    )
+    lobules = margin.lobules.shapes(body.axes * scale, scale)
     return SmoothUnion(parts=(core, *lobules), blend=margin.lobule_blend * scale)
 
 
@@ -328,8 +316,8 @@ def _scalar_parameters(body: _Body, margin: _Margin, scale: float) -> dict[str, 
         "semi_axis_c_mm": float(body.axes[2] * scale),
         "axis_ratio_ba": body.ratio_ba,
         "axis_ratio_cb": body.ratio_cb,
-        "n_broad_lobes": int(body.broad_lobe_radii.size),
-        "n_lobules": margin.n_lobules,
+        "n_broad_lobes": int(body.broad_lobes.radii.size),
+        "n_lobules": int(margin.lobules.radii.size),
         "n_spicules": n_spicules,
         "spicule_length_mean_mm": float(margin.spicule_lengths.mean()) if n_spicules else 0.0,
         "spicule_width_mean_mm": float(margin.spicule_widths.mean()) if n_spicules else 0.0,
@@ -348,10 +336,10 @@ def _array_parameters(body: _Body, margin: _Margin, scale: float) -> dict[str, l
     return {
         "rotation": body.rotation.tolist(),
         "semi_axes_mm": [list(map(float, body.axes * scale))],
-        "broad_lobe_directions": body.broad_lobe_directions.tolist(),
-        "broad_lobe_radii_mm": [list(map(float, body.broad_lobe_radii * scale))],
-        "lobule_directions": margin.lobule_directions.tolist(),
-        "lobule_radii_mm": [list(map(float, margin.lobule_radii * scale))],
+        "broad_lobe_directions": body.broad_lobes.directions.tolist(),
+        "broad_lobe_radii_mm": [list(map(float, body.broad_lobes.radii * scale))],
+        "lobule_directions": margin.lobules.directions.tolist(),
+        "lobule_radii_mm": [list(map(float, margin.lobules.radii * scale))],
         "spicule_directions": margin.spicule_directions.tolist(),
         "spicule_lengths_mm": [list(map(float, margin.spicule_lengths))],
         "spicule_widths_mm": [list(map(float, margin.spicule_widths))],
@@ -513,12 +501,7 @@ def _segmented_case(
         mask,
         image,
         {
-            "spacing_x_mm": in_plane,
-            "spacing_y_mm": in_plane,
-            "spacing_z_mm": slice_thickness,
-            "offset_i": float(offset[0]),
-            "offset_j": float(offset[1]),
-            "offset_k": float(offset[2]),
+            **_grid_columns(spacing, offset),
             "jitter_rms_mm": jitter_rms,
             "end_slice_low": applied[0],
             "end_slice_high": applied[1],
@@ -611,6 +594,18 @@ def write_cohort(
         },
     )
     return _write_rows(folder / "cases.csv", rows)
+
+
+def _grid_columns(spacing: Sequence[float] | np.ndarray, offset: np.ndarray) -> dict[str, float]:
+    """Return the ``cases.csv`` columns of a case's voxel spacing (mm) and sub-voxel offset."""
+    return {
+        "spacing_x_mm": float(spacing[0]),
+        "spacing_y_mm": float(spacing[1]),
+        "spacing_z_mm": float(spacing[2]),
+        "offset_i": float(offset[0]),
+        "offset_j": float(offset[1]),
+        "offset_k": float(offset[2]),
+    }
 
 
 def _write_case_files(
@@ -741,12 +736,7 @@ def _write_sampled_lesion(
                     "lesion_id": lesion_id,
                     "sampling_index": si,
                     "orientation_index": o,
-                    "spacing_x_mm": float(spacing[0]),
-                    "spacing_y_mm": float(spacing[1]),
-                    "spacing_z_mm": float(spacing[2]),
-                    "offset_i": float(offset[0]),
-                    "offset_j": float(offset[1]),
-                    "offset_k": float(offset[2]),
+                    **_grid_columns(spacing, offset),
                     **params,
                 }
             )
