@@ -201,9 +201,6 @@ def test_property_invariances_jittered_torus(seed: int, jitter: float) -> None:
     _check_reversal(v, f)
     c = curvatures(v, f)
     total = np.sum(c["G_vertex"] * c["vertex_area"])
-    excess = np.sum(c["projected_angle_sum"] - 2 * np.pi)
-    # Gauss-Bonnet holds exactly where no umbrella folds in projection (jitter <= 0.25
-    # here); a folded umbrella's unsigned φ' sum exceeds 2π by exactly the excess.
-    assert abs(total - excess) < 1e-9
-    if jitter <= 0.25:
-        assert abs(total) < 1e-9
+    # Gauss-Bonnet holds exactly on a closed mesh, also where an umbrella folds in
+    # projection (jitter > 0.25 here): inside a closed umbrella Σφ' is taken as 2π.
+    assert abs(total) < 1e-9

@@ -526,9 +526,13 @@ def _vertex_results(
         divide(q["G_num"], q["w_sum"], out["G_triangular"])
         principal("triangular", out["G_triangular"])
     if "G_vertex" in out:
-        # angle deficit (Eqs. 11-12): (φ'_p − φ_p)/(A_p/3)
+        # angle deficit (Eqs. 11-12): (φ'_p − φ_p)/(A_p/3). Inside a closed umbrella
+        # Σφ'_p is 2π exactly (docs/methods.md, "Vertex Gaussian"): take 2π there,
+        # so a fold in the projected umbrella cannot break Gauss–Bonnet; only a
+        # boundary vertex's Σφ'_p is less than a full turn.
         deficit = out["G_vertex"][lo:hi]
-        np.subtract(geom.projected_tip_angle_sums[lo:hi], geom.tip_angle_sums[lo:hi], out=deficit)
+        turn = np.where(geom.boundary[lo:hi], geom.projected_tip_angle_sums[lo:hi], 2.0 * np.pi)
+        np.subtract(turn, geom.tip_angle_sums[lo:hi], out=deficit)
         divide(out["G_vertex"], geom.vertex_areas, out["G_vertex"])
     for name in means:
         if name == "laplace_beltrami":  # Eq. 13, signed by n_p
