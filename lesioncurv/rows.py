@@ -188,7 +188,8 @@ def _surface_cells(
     cells.update(descriptors)
     nonfinite = sum(1 for value in descriptors.values() if not np.isfinite(value))
     notes = [f"{nonfinite} descriptors are NaN (see n_nonfinite columns)"] if nonfinite else []
-    fallbacks = surface.info.get("topology_fallbacks") or []
+    listed = surface.info.get("topology_fallbacks")
+    fallbacks = [str(mode) for mode in listed] if isinstance(listed, list) else []
     if fallbacks:
         # The mode would have changed the mask's topology there (a false handle,
         # a shredded wall): those components were meshed as listed instead.

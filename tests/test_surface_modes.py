@@ -220,23 +220,33 @@ def test_clear_level_keeps_signs_and_clearance():
     assert cleared[2] > 0 and cleared[4] == 0.5
 
 
-def test_short_edge_collapse_removes_tiny_triangles_and_keeps_the_manifold():
-    (surface,) = surface_from_mask(
-        _ball(6.0, (0.5, 0.5, 2.0)),
-        mode="sdf_gauss",
-        options={"relax_iterations": 0, "node_clearance": 0.0001},
+def _unconditioned(mask, mode, options):
+    """Return the world mesh a mode builds, before surface_from_mask removes its slivers."""
+    from lesioncurv.surface.modes import run_mode
+
+    (raw,) = surface_from_mask(mask, mode="raw")
+    vertices, faces, _ = run_mode(
+        mode, raw.region, raw.region_affine, connectivity=2, options=options
     )
-    before = area_spread(surface.vertices, surface.faces)
+    affine = raw.region_affine
+    return vertices @ affine[:3, :3].T + affine[:3, 3], faces
+
+
+def test_short_edge_collapse_removes_tiny_triangles_and_keeps_the_manifold():
+    options = {"relax_iterations": 0, "node_clearance": 0.0001}
+    world, triangles = _unconditioned(_ball(6.0, (0.5, 0.5, 2.0)), "sdf_gauss", options)
+    before = area_spread(world, triangles)
     # Measured: triangles below 1% of the median area 1.5% -> 0.17%, smallest 2e-5 -> 1.6e-3.
-    vertices, faces = collapse_short_edges(surface.vertices, surface.faces, min_length=0.05)
+    vertices, faces = collapse_short_edges(world, triangles, min_length=0.05)
     after = area_spread(vertices, faces)
     assert manifold_report(vertices, faces).ok
     assert before["fraction_below_1e-2"] > 0.005
     assert after["fraction_below_1e-2"] < 0.5 * before["fraction_below_1e-2"]
     assert after["min_relative"] > before["min_relative"]
     assert signed_volume(vertices, faces) == pytest.approx(
-        signed_volume(surface.vertices, surface.faces), rel=0.01
+        signed_volume(world, triangles), rel=0.01
     )
+    (surface,) = surface_from_mask(_ball(6.0, (0.5, 0.5, 2.0)), mode="sdf_gauss", options=options)
     (conditioned,) = surface_from_mask(
         _ball(6.0, (0.5, 0.5, 2.0)),
         mode="sdf_gauss",
@@ -245,6 +255,23 @@ def test_short_edge_collapse_removes_tiny_triangles_and_keeps_the_manifold():
     )
     _assert_closed_outward(conditioned)
     assert len(conditioned.faces) < len(surface.faces)
+
+
+def test_sliver_removal_leaves_no_triangle_below_its_fraction():
+    from lesioncurv.surface.conditioning import remove_slivers, sliver_faces
+
+    options = {"relax_iterations": 0, "node_clearance": 0.0001}
+    world, triangles = _unconditioned(_ball(6.0, (0.5, 0.5, 2.0)), "sdf_gauss", options)
+    assert sliver_faces(world, triangles).any()
+    vertices, faces = remove_slivers(world, triangles)
+    assert manifold_report(vertices, faces).ok
+    assert not sliver_faces(vertices, faces).any()
+    assert signed_volume(vertices, faces) == pytest.approx(
+        signed_volume(world, triangles), rel=1e-3
+    )
+    # surface_from_mask conditions every mode but raw this way.
+    (surface,) = surface_from_mask(_ball(6.0, (0.5, 0.5, 2.0)), mode="sdf_gauss", options=options)
+    assert not sliver_faces(surface.vertices, surface.faces).any()
 
 
 def test_relaxation_conditions_triangles():

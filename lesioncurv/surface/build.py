@@ -15,7 +15,7 @@ from lesioncurv.read import Mask, read_mask
 from lesioncurv.read.io import MaskSource
 from lesioncurv.surface.canonical import canonicalise, crop_affine
 from lesioncurv.surface.component_mesh import mesh_by_component
-from lesioncurv.surface.conditioning import collapse_short_edges
+from lesioncurv.surface.conditioning import collapse_short_edges, remove_slivers
 from lesioncurv.surface.modes import DEFAULT_SURFACE_MODE, mode_options
 from lesioncurv.surface.topology import check_closed_manifold, signed_volume
 from lesioncurv.surface.types import Surface
@@ -187,6 +187,8 @@ def _lesion_surface(
     if np.linalg.det(affine[:3, :3]) < 0:
         # A reflected index→world map turns outward index faces inward.
         faces = np.ascontiguousarray(faces[:, ::-1])
+    if mode != "raw":  # raw is IBSI's mesh as it is; the others are ours to condition
+        world, faces = remove_slivers(world, faces)
     if validate:
         check_closed_manifold(world, faces, what=what)
         if not signed_volume(world, faces) > 0:

@@ -25,7 +25,15 @@ from scipy.sparse.csgraph import connected_components
 from lesioncurv.mesh import edge_face_counts, euler_characteristic, face_areas, face_cross
 from lesioncurv.surface.topology import fans_per_vertex
 
-__all__ = ["area_spread", "clear_level", "clear_level_in_place", "collapse_short_edges"]
+__all__ = [
+    "SLIVER_AREA_FRACTION",
+    "area_spread",
+    "clear_level",
+    "clear_level_in_place",
+    "collapse_short_edges",
+    "remove_slivers",
+    "sliver_faces",
+]
 
 
 def clear_level(field: np.ndarray, *, level: float, clearance: float) -> np.ndarray:
@@ -86,6 +94,67 @@ def _defect_vertices(
     return defect
 
 
+def _collapse_clusters(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    chosen: np.ndarray,
+    *,
+    max_radius: float,
+    euler: int,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Return the mesh with the clusters of ``chosen`` edges collapsed, or None if none may be.
+
+    Every cluster of vertices joined by chosen edges becomes one vertex at the
+    cluster's mean. Clusters wider than ``max_radius``, and clusters whose
+    collapse would leave a non-manifold edge or vertex, a flipped face, a
+    vanished sheet or a different Euler characteristic, are left as they were.
+    """
+    n = len(vertices)
+    blocked = np.zeros(n, dtype=bool)
+    old_normals = face_cross(vertices, faces)
+    for _attempt in range(20):
+        keep = chosen[~(blocked[chosen[:, 0]] | blocked[chosen[:, 1]])]
+        graph = sparse.coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(n, n))
+        n_clusters, cluster = connected_components(graph, directed=False)
+        sizes = np.bincount(cluster, minlength=n_clusters)
+        centre = (
+            np.stack(
+                [
+                    np.bincount(cluster, weights=vertices[:, d], minlength=n_clusters)
+                    for d in range(3)
+                ],
+                axis=1,
+            )
+            / sizes[:, None]
+        )
+        spread = np.linalg.norm(vertices - centre[cluster], axis=1)
+        radius = np.asarray(ndimage.maximum(spread, labels=cluster, index=np.arange(n_clusters)))
+        wide = radius[cluster] > max_radius
+        if np.any(wide & ~blocked):
+            blocked |= wide
+            continue
+        new_faces = cluster[faces]
+        alive = (
+            (new_faces[:, 0] != new_faces[:, 1])
+            & (new_faces[:, 1] != new_faces[:, 2])
+            & (new_faces[:, 2] != new_faces[:, 0])
+        )
+        new_faces = new_faces[alive]
+        problem = _defect_vertices(centre, new_faces, old_normals[alive])
+        if not np.any(problem):
+            return (centre, new_faces) if euler_characteristic(new_faces) == euler else None
+        # Block the clusters at the defects and their face neighbours.
+        problem_faces = np.any(problem[new_faces], axis=1)
+        near = np.zeros(n_clusters, dtype=bool)
+        near[new_faces[problem_faces].reshape(-1)] = True
+        near |= problem
+        newly = near[cluster] & (sizes[cluster] > 1) & ~blocked
+        if not np.any(newly):
+            return None
+        blocked |= newly
+    return None
+
+
 def collapse_short_edges(
     vertices: np.ndarray,
     faces: np.ndarray,
@@ -111,54 +180,52 @@ def collapse_short_edges(
         short = edges[lengths < min_length]
         if len(short) == 0:
             break
-        n = len(vertices)
-        blocked = np.zeros(n, dtype=bool)
-        old_normals = face_cross(vertices, faces)
-        accepted = None
-        for _attempt in range(20):
-            keep = short[~(blocked[short[:, 0]] | blocked[short[:, 1]])]
-            graph = sparse.coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(n, n))
-            n_clusters, cluster = connected_components(graph, directed=False)
-            sizes = np.bincount(cluster, minlength=n_clusters)
-            centre = (
-                np.stack(
-                    [
-                        np.bincount(cluster, weights=vertices[:, d], minlength=n_clusters)
-                        for d in range(3)
-                    ],
-                    axis=1,
-                )
-                / sizes[:, None]
-            )
-            spread = np.linalg.norm(vertices - centre[cluster], axis=1)
-            radius = np.asarray(
-                ndimage.maximum(spread, labels=cluster, index=np.arange(n_clusters))
-            )
-            wide = radius[cluster] > min_length
-            if np.any(wide & ~blocked):
-                blocked |= wide
-                continue
-            new_faces = cluster[faces]
-            alive = (
-                (new_faces[:, 0] != new_faces[:, 1])
-                & (new_faces[:, 1] != new_faces[:, 2])
-                & (new_faces[:, 2] != new_faces[:, 0])
-            )
-            new_faces = new_faces[alive]
-            problem = _defect_vertices(centre, new_faces, old_normals[alive])
-            if not np.any(problem):
-                if euler_characteristic(new_faces) == euler:
-                    accepted = (centre, new_faces)
-                break
-            # Block the clusters at the defects and their face neighbours.
-            problem_faces = np.any(problem[new_faces], axis=1)
-            near = np.zeros(n_clusters, dtype=bool)
-            near[new_faces[problem_faces].reshape(-1)] = True
-            near |= problem
-            newly = near[cluster] & (sizes[cluster] > 1) & ~blocked
-            if not np.any(newly):
-                break
-            blocked |= newly
+        accepted = _collapse_clusters(vertices, faces, short, max_radius=min_length, euler=euler)
+        if accepted is None:
+            break
+        vertices, faces = accepted
+    return vertices, faces
+
+
+#: A triangle smaller than this fraction of the median squared edge length is
+#: a sliver: its curvature density (per-area quantities) is noise.
+SLIVER_AREA_FRACTION = 1e-3
+
+
+def sliver_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Return a mask of the faces whose area is below ``SLIVER_AREA_FRACTION`` × median edge²."""
+    corners = vertices[faces]
+    edges = corners - np.roll(corners, 1, axis=1)
+    squared = np.einsum("fcd,fcd->fc", edges, edges)
+    areas = 0.5 * np.linalg.norm(face_cross(vertices, faces), axis=1)
+    return areas < SLIVER_AREA_FRACTION * float(np.median(squared))
+
+
+def remove_slivers(
+    vertices: np.ndarray, faces: np.ndarray, *, rounds: int = 3
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return the mesh with the shortest edge of every sliver triangle collapsed.
+
+    A sliver is a needle (one edge much shorter than the others: collapsing it
+    moves the surface by half its length) or a cap (a corner close to the
+    opposite edge: collapsing its shortest edge moves a vertex along the nearly
+    flat surface). Collapses that would break the closed manifold, flip a face
+    or change the Euler characteristic are not made (see
+    :func:`collapse_short_edges`).
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    euler = euler_characteristic(faces)
+    for _ in range(int(rounds)):
+        thin = faces[sliver_faces(vertices, faces)]
+        if len(thin) == 0:
+            break
+        pairs = np.stack([thin, np.roll(thin, -1, axis=1)], axis=2)  # (f, 3, 2) edges
+        lengths = np.linalg.norm(vertices[pairs[:, :, 0]] - vertices[pairs[:, :, 1]], axis=2)
+        shortest = pairs[np.arange(len(thin)), np.argmin(lengths, axis=1)]
+        accepted = _collapse_clusters(
+            vertices, faces, shortest, max_radius=float(lengths.min(axis=1).max()), euler=euler
+        )
         if accepted is None:
             break
         vertices, faces = accepted
