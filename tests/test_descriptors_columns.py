@@ -22,6 +22,7 @@ from lesioncurv.descriptors import (
     shape_feature_names,
     shape_features,
 )
+from lesioncurv.descriptors.options import DescriptorKeywords, DescriptorOptions
 from lesioncurv.errors import ConfigError, MeshError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -305,3 +306,24 @@ def test_shape_columns_are_the_computed_keys():
     assert list(features) == ["s_" + column.name for column in SHAPE_FEATURES]
     assert list(features) == shape_feature_names(prefix="s_")
     assert ShapeFeature is Column
+
+
+def test_options_object_and_keywords_are_one_definition():
+    """The keywords are DescriptorOptions' fields (spectrum as spectrum_bins), same rules."""
+    keywords = set(DescriptorKeywords.__annotations__)
+    fields = set(DescriptorOptions.option_keys())
+    assert keywords == (fields - {"spectrum"}) | {"spectrum_bins"}
+    chosen = {"methods": ["vertex", "triangular"], "percentiles": [10, 90], "directions": False}
+    options = DescriptorOptions(**chosen)
+    assert curvature_descriptor_names(options=options, prefix="s_") == curvature_descriptor_names(
+        prefix="s_", **chosen
+    )
+    assert describe_curvature_columns(options=DescriptorOptions()) == describe_curvature_columns()
+    _, fields_, area = _sphere_fields(subdivisions=2)
+    assert _row(fields_, area, options=options) == _row(fields_, area, **chosen)
+    with pytest.raises(TypeError, match="not both"):
+        curvature_descriptor_names(options=options, methods=["vertex"])
+    with pytest.raises(TypeError, match="unexpected keyword argument 'percentile'"):
+        curvature_descriptor_names(percentile=[5])  # type: ignore[call-arg]
+    with pytest.raises(TypeError, match="must be a DescriptorOptions"):
+        curvature_descriptor_names(options={"methods": ["vertex"]})  # type: ignore[arg-type]

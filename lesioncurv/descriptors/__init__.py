@@ -33,7 +33,7 @@ from lesioncurv.descriptors.integrals import (
     intrinsic_curvature_index,
     mean_curvature_integral,
 )
-from lesioncurv.descriptors.options import DescriptorOptions, engine_methods
+from lesioncurv.descriptors.options import DescriptorKeywords, DescriptorOptions, engine_methods
 from lesioncurv.descriptors.per_lesion import (
     DEFAULT_METHODS,
     DEFAULT_SPECTRUM_BINS,
@@ -81,6 +81,7 @@ __all__ = [
     "SHAPE_INDEX_CLASSES",
     "Column",
     "CurvatureMethod",
+    "DescriptorKeywords",
     "DescriptorOptions",
     "Quantity",
     "ShapeFeature",

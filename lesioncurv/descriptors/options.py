@@ -4,16 +4,19 @@
 configuration (``methods``, ``percentiles``, ``spectrum``, ...): the
 configuration file and the keyword arguments of
 :func:`~lesioncurv.descriptors.curvature_descriptors` are checked by the same
-code. :func:`engine_methods` says which :func:`~lesioncurv.curvatures` methods
-produce the fields those descriptors read.
+code: the functions take either a :class:`DescriptorOptions` (``options=``)
+or its fields as keywords (:class:`DescriptorKeywords`), which
+:func:`descriptor_options` checks. :func:`engine_methods` says which
+:func:`~lesioncurv.curvatures` methods produce the fields those descriptors
+read.
 """
 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -43,7 +46,9 @@ from lesioncurv.options import (
 __all__ = [
     "MAX_PERCENTILES",
     "MAX_SPECTRUM_BINS",
+    "DescriptorKeywords",
     "DescriptorOptions",
+    "descriptor_options",
     "engine_methods",
 ]
 
@@ -184,6 +189,53 @@ class DescriptorOptions(Options):
         above=0.0,
         maximum=90.0,
     )
+
+
+class DescriptorKeywords(TypedDict, total=False):
+    """The keyword form of :class:`DescriptorOptions` that the descriptor functions take
+    (``spectrum`` is called ``spectrum_bins`` there); defaults and rules are the class's."""
+
+    methods: Sequence[str]
+    percentiles: Sequence[float]
+    spectrum_bins: Mapping[str, object]
+    flat_tolerance: float
+    directions: bool
+    alignment_angle_degrees: float
+
+
+#: The :class:`DescriptorOptions` field of each keyword that is named differently.
+_KEYWORD_FIELDS = {"spectrum_bins": "spectrum"}
+
+
+def descriptor_options(
+    options: DescriptorOptions | None, keywords: Mapping[str, Any], *, function: str
+) -> DescriptorOptions:
+    """Return the options of a descriptor function's call: ``options`` as given, or the
+    keywords (:class:`DescriptorKeywords`, missing ones default) checked by the rules of
+    :class:`DescriptorOptions`.
+
+    Raises
+    ------
+    TypeError
+        A keyword that is no option, or ``options`` and keywords together (as Python
+        words it, naming ``function``).
+    ConfigError
+        A value the configuration refuses too (naming ``<descriptor options>`` and the key).
+    """
+    unknown = [name for name in keywords if name not in DescriptorKeywords.__annotations__]
+    if unknown:
+        raise TypeError(f"{function}() got an unexpected keyword argument {unknown[0]!r}")
+    if options is None:
+        values = {_KEYWORD_FIELDS.get(name, name): value for name, value in keywords.items()}
+        return DescriptorOptions.from_mapping(values, where="<descriptor options>")
+    if keywords:
+        raise TypeError(
+            f"{function}() takes options= or the option keywords, not both; got options= and "
+            f"{', '.join(sorted(keywords))}"
+        )
+    if not isinstance(options, DescriptorOptions):
+        raise TypeError(f"{function}() options= must be a DescriptorOptions; got {shown(options)}")
+    return options
 
 
 def _engine_method(field: str) -> str:

@@ -67,7 +67,7 @@ from dataclasses import dataclass
 from functools import partial
 from itertools import chain
 from types import MappingProxyType
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -78,7 +78,6 @@ from lesioncurv.curvature.derived import (
     shape_index,
 )
 from lesioncurv.descriptors.classes import (
-    DEFAULT_FLAT_TOLERANCE,
     GAUSSIAN_SIGN_CLASSES,
     SHAPE_INDEX_CLASSES,
     gaussian_sign_fractions,
@@ -86,7 +85,6 @@ from lesioncurv.descriptors.classes import (
 )
 from lesioncurv.descriptors.columns import Column
 from lesioncurv.descriptors.directions import (
-    DEFAULT_ALIGNMENT_ANGLE_DEGREES,
     slice_axis_alignment,
 )
 from lesioncurv.descriptors.integrals import (
@@ -103,11 +101,15 @@ from lesioncurv.descriptors.spectrum import (
     bin_labels,
 )
 from lesioncurv.descriptors.statistics import (
-    DEFAULT_PERCENTILES,
     area_weighted_statistics,
     percentile_label,
 )
 from lesioncurv.errors import ConfigError, MeshError
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
+
+    from lesioncurv.descriptors.options import DescriptorKeywords, DescriptorOptions
 
 __all__ = [
     "DEFAULT_METHODS",
@@ -245,51 +247,21 @@ DEFAULT_SPECTRUM_BINS: dict[str, SpectrumBins] = {
 }
 
 
-@dataclass(frozen=True)
-class _Options:
-    methods: tuple[str, ...]
-    percentiles: tuple[float, ...]
-    spectrum_bins: dict[str, SpectrumBins]
-    flat_tolerance: float
-    directions: bool
-    alignment_angle_degrees: float
+class _Plan(NamedTuple):
+    """What one walk describes: the checked options and the prefix of its column names."""
+
+    options: DescriptorOptions
     prefix: str
 
 
-def _options(
-    *,
-    methods: Sequence[str],
-    percentiles: Sequence[float],
-    spectrum_bins: Mapping[str, object],
-    flat_tolerance: float,
-    directions: bool,
-    alignment_angle_degrees: float,
-    prefix: str,
-) -> _Options:
+def _plan(
+    options: DescriptorOptions | None, prefix: str, keywords: Mapping[str, Any], function: str
+) -> _Plan:
     # The rules live in DescriptorOptions, shared with the configuration file
     # (imported here: that module reads this one's METHODS and QUANTITIES).
-    from lesioncurv.descriptors.options import DescriptorOptions
+    from lesioncurv.descriptors.options import descriptor_options
 
-    checked = DescriptorOptions.from_mapping(
-        {
-            "methods": methods,
-            "percentiles": percentiles,
-            "spectrum": spectrum_bins,
-            "flat_tolerance": flat_tolerance,
-            "directions": directions,
-            "alignment_angle_degrees": alignment_angle_degrees,
-        },
-        where="<descriptor options>",
-    )
-    return _Options(
-        methods=checked.methods,
-        percentiles=checked.percentiles,
-        spectrum_bins=dict(checked.spectrum),
-        flat_tolerance=checked.flat_tolerance,
-        directions=checked.directions,
-        alignment_angle_degrees=checked.alignment_angle_degrees,
-        prefix=str(prefix),
-    )
+    return _Plan(descriptor_options(options, keywords, function=function), str(prefix))
 
 
 # ---------------------------------------------------------------------------
@@ -445,7 +417,7 @@ def _normalised_twins(
 
 
 def _quantity_statistics(
-    method: CurvatureMethod, name: str, o: _Options, lesion: _Lesion | None
+    method: CurvatureMethod, name: str, o: _Plan, lesion: _Lesion | None
 ) -> Iterator[_Entry]:
     quantity = QUANTITIES[name]
     stem = f"{o.prefix}{method.name}_{name}"
@@ -453,12 +425,12 @@ def _quantity_statistics(
     stats, factor = None, None
     if lesion is not None:
         stats = area_weighted_statistics(
-            lesion.quantities[name], lesion.area, percentiles=o.percentiles
+            lesion.quantities[name], lesion.area, percentiles=o.options.percentiles
         )
         factor = lesion.norm_factor(quantity)
     yield from _moments(stem, quantity, what, stats)
-    yield from _percentiles(stem, quantity.unit, what, o.percentiles, stats)
-    yield from _normalised_twins(stem, quantity, method, o.percentiles, stats, factor)
+    yield from _percentiles(stem, quantity.unit, what, o.options.percentiles, stats)
+    yield from _normalised_twins(stem, quantity, method, o.options.percentiles, stats, factor)
     excluded = f"vertices whose {name} ({method.name}) or area is NaN/inf, excluded"
     yield Column(f"{stem}_n_nonfinite", "1", excluded), _pick(stats, "n_nonfinite")
 
@@ -492,7 +464,7 @@ def _mean_curvature_integrals(p: str, m: str, lesion: _Lesion | None) -> Iterato
     )
 
 
-def _integrals(method: CurvatureMethod, o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
+def _integrals(method: CurvatureMethod, o: _Plan, lesion: _Lesion | None) -> Iterator[_Entry]:
     p, m = f"{o.prefix}{method.name}_", method.name
     if method.H is not None:
         yield from _mean_curvature_integrals(p, m, lesion)
@@ -528,9 +500,7 @@ def _integrals(method: CurvatureMethod, o: _Options, lesion: _Lesion | None) -> 
 _SHAPE_INDEX_BOUND_TEXT = ("−1", "−5/8", "−3/8", "−1/8", "1/8", "3/8", "5/8", "1")
 
 
-def _shape_classes(
-    method: CurvatureMethod, o: _Options, lesion: _Lesion | None
-) -> Iterator[_Entry]:
+def _shape_classes(method: CurvatureMethod, o: _Plan, lesion: _Lesion | None) -> Iterator[_Entry]:
     if method.k1 is None:
         return
     fractions = None
@@ -551,15 +521,18 @@ def _shape_classes(
         )
 
 
-def _sign_classes(method: CurvatureMethod, o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
+def _sign_classes(method: CurvatureMethod, o: _Plan, lesion: _Lesion | None) -> Iterator[_Entry]:
     if method.G is None:
         return
     fractions = None
     if lesion is not None:
         fractions = gaussian_sign_fractions(
-            lesion.quantities["kappa_G"], lesion.area, r_eq=lesion.r_eq, tolerance=o.flat_tolerance
+            lesion.quantities["kappa_G"],
+            lesion.area,
+            r_eq=lesion.r_eq,
+            tolerance=o.options.flat_tolerance,
         )
-    tol = f"{o.flat_tolerance:g}"
+    tol = f"{o.options.flat_tolerance:g}"
     sign_meaning = {
         "elliptic": f"kappa_G·R_eq ≥ {tol}",
         "hyperbolic": f"kappa_G·R_eq ≤ −{tol}",
@@ -625,17 +598,17 @@ def _spectrum(
         )
 
 
-def _spectra(method: CurvatureMethod, o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
+def _spectra(method: CurvatureMethod, o: _Plan, lesion: _Lesion | None) -> Iterator[_Entry]:
     for name in method.quantities:
-        if name not in o.spectrum_bins:
+        if name not in o.options.spectrum:
             continue
         quantity = QUANTITIES[name]
         stem = f"{o.prefix}{method.name}_{name}_spectrum_"
-        for axis, edges in _spectrum_axes(quantity, o.spectrum_bins[name]):
+        for axis, edges in _spectrum_axes(quantity, o.options.spectrum[name]):
             yield from _spectrum(stem, method, quantity, axis, edges, lesion)
 
 
-def _header(o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
+def _header(o: _Plan, lesion: _Lesion | None) -> Iterator[_Entry]:
     p = o.prefix
     yield (
         Column(f"{p}n_vertices", "1", "number of mesh vertices given to the descriptors"),
@@ -663,7 +636,7 @@ def _header(o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
     )
 
 
-def _alignment(o: _Options, lesion: _Lesion) -> dict[str, float]:
+def _alignment(o: _Plan, lesion: _Lesion) -> dict[str, float]:
     if lesion.slice_axis is None:
         raise ConfigError(
             "directions=True needs slice_axis (the lesion's k-axis direction in world "
@@ -682,14 +655,14 @@ def _alignment(o: _Options, lesion: _Lesion) -> dict[str, float]:
         directions,
         lesion.area,
         slice_axis=np.asarray(lesion.slice_axis, dtype=np.float64),
-        angle_degrees=o.alignment_angle_degrees,
+        angle_degrees=o.options.alignment_angle_degrees,
     )
 
 
-def _directions(o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
-    if not o.directions:
+def _directions(o: _Plan, lesion: _Lesion | None) -> Iterator[_Entry]:
+    if not o.options.directions:
         return
-    p = o.prefix
+    p, angle = o.prefix, o.options.alignment_angle_degrees
     alignment = None if lesion is None else _alignment(o, lesion)
     yield (
         Column(
@@ -704,8 +677,8 @@ def _directions(o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
         Column(
             f"{p}principal_direction_slice_aligned_fraction",
             "1",
-            f"area fraction whose principal direction is within {o.alignment_angle_degrees:g}° "
-            "of the slice axis (isotropic: 1 − cos angle)",
+            f"area fraction whose principal direction is within {angle:g}° of the slice axis "
+            "(isotropic: 1 − cos angle)",
         ),
         _pick(alignment, "aligned_fraction"),
     )
@@ -719,7 +692,7 @@ def _directions(o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
     )
 
 
-def _method(method: CurvatureMethod, o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
+def _method(method: CurvatureMethod, o: _Plan, lesion: _Lesion | None) -> Iterator[_Entry]:
     if lesion is not None:
         n = lesion.area.shape[0]
         quantities = _method_quantities(method, lesion.fields, n, lesion.r_eq)
@@ -732,11 +705,11 @@ def _method(method: CurvatureMethod, o: _Options, lesion: _Lesion | None) -> Ite
     yield from _spectra(method, o, lesion)
 
 
-def _walk(o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
+def _walk(o: _Plan, lesion: _Lesion | None) -> Iterator[_Entry]:
     """Yield every column of the row in order, with its float value when given a lesion."""
     groups = chain(
         _header(o, lesion),
-        *(_method(METHODS[name], o, lesion) for name in o.methods),
+        *(_method(METHODS[name], o, lesion) for name in o.options.methods),
         _directions(o, lesion),
     )
     n_nan = 0
@@ -758,62 +731,33 @@ def _walk(o: _Options, lesion: _Lesion | None) -> Iterator[_Entry]:
 
 def describe_curvature_columns(
     *,
-    methods: Sequence[str] = DEFAULT_METHODS,
-    percentiles: Sequence[float] = DEFAULT_PERCENTILES,
-    spectrum_bins: Mapping[str, object] = DEFAULT_SPECTRUM_BINS,
-    flat_tolerance: float = DEFAULT_FLAT_TOLERANCE,
-    directions: bool = True,
-    alignment_angle_degrees: float = DEFAULT_ALIGNMENT_ANGLE_DEGREES,
+    options: DescriptorOptions | None = None,
     prefix: str = "",
+    **keywords: Unpack[DescriptorKeywords],
 ) -> list[Column]:
     """Return ``(name, unit, meaning)`` of every column of :func:`curvature_descriptors`.
 
-    Takes the same configuration keywords as :func:`curvature_descriptors`;
-    computes nothing.
+    Takes the same options (``options=`` or the keywords) and ``prefix`` as
+    :func:`curvature_descriptors`; computes nothing.
     """
-    plan = _walk(
-        _options(
-            methods=methods,
-            percentiles=percentiles,
-            spectrum_bins=spectrum_bins,
-            flat_tolerance=flat_tolerance,
-            directions=directions,
-            alignment_angle_degrees=alignment_angle_degrees,
-            prefix=prefix,
-        ),
-        None,
-    )
-    return [column for column, _ in plan]
+    plan = _plan(options, prefix, keywords, "describe_curvature_columns")
+    return [column for column, _ in _walk(plan, None)]
 
 
 def curvature_descriptor_names(
     *,
-    methods: Sequence[str] = DEFAULT_METHODS,
-    percentiles: Sequence[float] = DEFAULT_PERCENTILES,
-    spectrum_bins: Mapping[str, object] = DEFAULT_SPECTRUM_BINS,
-    flat_tolerance: float = DEFAULT_FLAT_TOLERANCE,
-    directions: bool = True,
-    alignment_angle_degrees: float = DEFAULT_ALIGNMENT_ANGLE_DEGREES,
+    options: DescriptorOptions | None = None,
     prefix: str = "",
+    **keywords: Unpack[DescriptorKeywords],
 ) -> list[str]:
     """Return the ordered column names of :func:`curvature_descriptors` for a configuration.
 
     For the CSV header and ``docs/features.md``; computes nothing. The names
-    depend only on the arguments, which are those of
+    depend only on the options and ``prefix``, which are those of
     :func:`curvature_descriptors` (without the data).
     """
-    return [
-        column.name
-        for column in describe_curvature_columns(
-            methods=methods,
-            percentiles=percentiles,
-            spectrum_bins=spectrum_bins,
-            flat_tolerance=flat_tolerance,
-            directions=directions,
-            alignment_angle_degrees=alignment_angle_degrees,
-            prefix=prefix,
-        )
-    ]
+    plan = _plan(options, prefix, keywords, "curvature_descriptor_names")
+    return [column.name for column, _ in _walk(plan, None)]
 
 
 def curvature_descriptors(
@@ -823,13 +767,9 @@ def curvature_descriptors(
     r_eq: float,
     euler_characteristic: int,
     slice_axis: np.ndarray | None = None,
-    methods: Sequence[str] = DEFAULT_METHODS,
-    percentiles: Sequence[float] = DEFAULT_PERCENTILES,
-    spectrum_bins: Mapping[str, object] = DEFAULT_SPECTRUM_BINS,
-    flat_tolerance: float = DEFAULT_FLAT_TOLERANCE,
-    directions: bool = True,
-    alignment_angle_degrees: float = DEFAULT_ALIGNMENT_ANGLE_DEGREES,
+    options: DescriptorOptions | None = None,
     prefix: str = "",
+    **keywords: Unpack[DescriptorKeywords],
 ) -> dict[str, float]:
     """Return every curvature descriptor of one lesion as a flat, ordered dict of floats.
 
@@ -850,8 +790,12 @@ def curvature_descriptors(
         World direction of the lesion's slice (k) axis, e.g.
         :func:`lesioncurv.descriptors.slice_axis_from_affine` of
         ``Surface.region_affine``. Required when ``directions`` is true.
+    options : DescriptorOptions, optional, keyword-only
+        Every option below at once (e.g. a configuration's ``descriptors``);
+        not together with them.
     methods : sequence of str, keyword-only
-        Subset of :data:`METHODS`, in column order.
+        Subset of :data:`METHODS`, in column order (default
+        :data:`DEFAULT_METHODS`).
     percentiles : sequence of float, keyword-only
         Percentile levels in [0, 100].
     spectrum_bins : mapping, keyword-only
@@ -871,16 +815,13 @@ def curvature_descriptors(
     dict
         Keys exactly :func:`curvature_descriptor_names` of the same
         configuration, in that order; values are floats (counts too).
+
+    Notes
+    -----
+    The options' defaults and rules are those of :class:`DescriptorOptions`,
+    the configuration's; :class:`DescriptorKeywords` is their keyword form.
     """
-    o = _options(
-        methods=methods,
-        percentiles=percentiles,
-        spectrum_bins=spectrum_bins,
-        flat_tolerance=flat_tolerance,
-        directions=directions,
-        alignment_angle_degrees=alignment_angle_degrees,
-        prefix=prefix,
-    )
+    o = _plan(options, prefix, keywords, "curvature_descriptors")
     area = np.asarray(vertex_area, dtype=np.float64)
     if area.ndim != 1:
         raise MeshError(f"<array>: vertex_area must be 1-D, got shape {area.shape}")
