@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gzip
+import struct
 from pathlib import Path
 
 import nibabel as nib
@@ -335,3 +336,89 @@ def test_check_same_geometry(tmp_path):
         check_same_geometry(image, read_mask(_labels(), affine=shifted))
     with pytest.raises(MaskGeometryError, match="grid"):
         check_same_geometry(DATA / "pyradiomics" / "breast1_image.nrrd", PROSTATE)
+
+
+def _nifti_with_zero_pixdim(path: Path, *, sform_code: int) -> None:
+    """Write a NIfTI whose stored pixdim[1] is 0 (nibabel refuses to save one, so patch bytes)."""
+    affine = np.diag([2.0, 2.0, 3.0, 1.0])
+    image = nib.Nifti1Image(_labels(), affine)
+    image.set_qform(affine, code=1)
+    image.set_sform(affine, code=sform_code)
+    nib.save(image, str(path))
+    data = bytearray(path.read_bytes())
+    data[80:84] = struct.pack("<f", 0.0)  # pixdim[1]: the header's float32 array starts at byte 76
+    path.write_bytes(bytes(data))
+
+
+def test_nifti_zero_pixdim_without_sform_is_refused(tmp_path, capfd):
+    path = tmp_path / "pixdim0.nii"
+    _nifti_with_zero_pixdim(path, sform_code=0)
+    with pytest.raises(MaskGeometryError, match=r"pixdim0\.nii: NIfTI voxel size pixdim.*0\.0"):
+        read_mask(path)
+    with pytest.raises(MaskGeometryError, match=r"pixdim0\.nii.*pixdim"):
+        check_same_geometry(path, read_mask(_labels(), spacing=(1, 1, 1)))
+    assert "pixdim" not in capfd.readouterr().err  # the error says it, with the file name
+
+
+def test_nifti_zero_pixdim_with_sform_reads_the_sform(tmp_path, capfd):
+    path = tmp_path / "pixdim0_sform.nii"
+    _nifti_with_zero_pixdim(path, sform_code=2)
+    mask = read_mask(path)
+    np.testing.assert_allclose(mask.spacing, [2.0, 2.0, 3.0])
+    assert capfd.readouterr().err == ""  # nibabel's nameless notice is not printed
+
+
+@pytest.mark.parametrize("suffix", [".mha", ".nrrd"])
+def test_truncated_itk_file_says_truncated(tmp_path, suffix):
+    good = tmp_path / f"good{suffix}"
+    image = sitk.GetImageFromArray(np.ones((20, 20, 20), np.uint8))
+    sitk.WriteImage(image, str(good), False)
+    path = tmp_path / f"cut{suffix}"
+    path.write_bytes(good.read_bytes()[:-3000])
+    with pytest.raises(MaskFileError, match=rf"cut\{suffix}.*truncated or corrupt") as caught:
+        read_mask(path)
+    assert "No such file" not in str(caught.value)
+
+
+def test_symbolic_link_loop_and_broken_link(tmp_path):
+    (tmp_path / "a.nii.gz").symlink_to(tmp_path / "b.nii.gz")
+    (tmp_path / "b.nii.gz").symlink_to(tmp_path / "a.nii.gz")
+    with pytest.raises(MaskFileError, match=r"a\.nii\.gz: symbolic link loop"):
+        read_mask(tmp_path / "a.nii.gz")
+    (tmp_path / "dangling.nrrd").symlink_to(tmp_path / "gone.nrrd")
+    with pytest.raises(MaskFileError, match=r"dangling\.nrrd: broken symbolic link.*gone\.nrrd"):
+        read_mask(tmp_path / "dangling.nrrd")
+
+
+@pytest.mark.parametrize("suffix", [".nrrd", ".nii.gz"])
+def test_two_dimensional_image_is_called_an_image(tmp_path, suffix):
+    path = tmp_path / f"slice{suffix}"
+    if suffix == ".nrrd":
+        sitk.WriteImage(sitk.GetImageFromArray(np.ones((4, 5), np.float32)), str(path))
+    else:
+        nib.save(nib.Nifti1Image(np.ones((4, 5), np.float32), np.eye(4)), str(path))
+    mask = read_mask(_labels(), spacing=(1, 1, 1))
+    with pytest.raises(MaskDimensionError, match=r"slice.*: image must be three-dimensional"):
+        check_same_geometry(path, mask)
+    with pytest.raises(MaskDimensionError, match=r"slice.*: mask must be three-dimensional"):
+        read_mask(path)
+
+
+def test_geometry_error_says_what_differs_and_tolerance_is_configurable(tmp_path):
+    def grid(spacing):
+        return read_mask(np.zeros((512, 4, 4), np.uint8), spacing=spacing)
+
+    with pytest.raises(MaskGeometryError, match=r"spacing \(3, 3, 3\) vs \(2\.1, 2\.1, 2\.1\) mm"):
+        check_same_geometry(grid((3.0, 3.0, 3.0)), grid((2.1, 2.1, 2.1)))
+    slightly = grid((3.0012, 3.0, 3.0))  # 0.04 %: the far corner moves 0.2 voxels
+    with pytest.raises(MaskGeometryError, match=r"0\.04 % apart.*geometry_tolerance"):
+        check_same_geometry(slightly, grid((3.0, 3.0, 3.0)))
+    check_same_geometry(slightly, grid((3.0, 3.0, 3.0)), tolerance=0.25)
+    shifted = read_mask(
+        _labels(),
+        affine=LPS_AFFINE @ np.array([[1, 0, 0, 2.0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]),
+    )
+    with pytest.raises(MaskGeometryError, match=r"origin .* mm apart"):
+        check_same_geometry(shifted, read_mask(_labels(), affine=LPS_AFFINE))
+    with pytest.raises(MaskGeometryError, match="tolerance must be"):
+        check_same_geometry(slightly, slightly, tolerance=-1.0)

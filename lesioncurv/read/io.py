@@ -8,7 +8,9 @@ arrays are transposed on read.
 
 from __future__ import annotations
 
+import errno
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -76,7 +78,9 @@ def read_mask(
         Non-integer, NaN or negative values (float masks holding exact integers
         are accepted and converted to int32).
     MaskGeometryError
-        NaN, zero or negative spacing, a singular or malformed affine.
+        NaN, zero or negative spacing, a singular or malformed affine; a NIfTI
+        file whose grid rests on a zero ``pixdim`` (no sform), which nibabel
+        alone would read as 1 mm.
     """
     if isinstance(source, Mask):
         if spacing is not None or affine is not None:
@@ -100,60 +104,53 @@ def read_mask(
     )
 
 
-def read_geometry(source: MaskSource) -> tuple[tuple[int, int, int], np.ndarray, str]:
+def read_geometry(
+    source: MaskSource, *, role: str = "image"
+) -> tuple[tuple[int, int, int], np.ndarray, str]:
     """Return ``(shape, affine, source_name)`` of an image without validating its values.
 
     Reads only the header of a file where the format allows. Used to compare
     an intensity image's grid with a mask's (the image need not hold integers).
+    ``role`` ("image" or "mask") is what error messages call the volume.
     """
     if isinstance(source, Mask):
         return source.shape, source.affine, source.source
     if isinstance(source, (str, os.PathLike)):
-        path = Path(source)
-        _check_exists(path)
-        name = str(path)
-        if _has_suffix(path, _NIFTI_SUFFIXES):
-            import nibabel as nib
-
-            try:
-                header_image: Any = nib.load(str(path))
-            except Exception as error:
-                raise MaskFileError(f"{name}: cannot read NIfTI header ({error})") from error
-            shape = tuple(int(n) for n in header_image.shape)
-            return _geometry_shape(shape, name), RAS_TO_LPS @ header_image.affine, name
-        import SimpleITK as sitk
-
-        if path.is_dir():
-            image = _read_dicom_series(path)
-            return _sitk_geometry(image, name)
-        reader = sitk.ImageFileReader()
-        reader.SetFileName(name)
-        try:
-            reader.ReadImageInformation()
-        except RuntimeError as error:
-            raise MaskFileError(
-                f"{name}: cannot read image header ({_first_line(error)})"
-            ) from error
-        size = reader.GetSize()
-        direction = np.array(reader.GetDirection())
-        dim = reader.GetDimension()
-        if dim < 3:
-            raise MaskDimensionError(f"{name}: image is {dim}-D, expected 3-D")
-        return (
-            _geometry_shape(tuple(int(n) for n in size), name),
-            _itk_affine(
-                reader.GetSpacing()[:3], reader.GetOrigin()[:3], direction.reshape(dim, dim)
-            ),
-            name,
-        )
+        return _file_geometry(Path(source), role=role)
     if _is_sitk_image(source):
-        return _sitk_geometry(source, "<SimpleITK.Image>")
+        return _sitk_geometry(source, "<SimpleITK.Image>", role=role)
     if _is_nibabel_image(source):
         name = _nibabel_name(source)
         shape = tuple(int(n) for n in source.shape)
-        return _geometry_shape(shape, name), RAS_TO_LPS @ source.affine, name
+        return shape_3d(shape, source=name, kind=role), RAS_TO_LPS @ source.affine, name
     mask = read_mask(source)
     return mask.shape, mask.affine, mask.source
+
+
+def _file_geometry(path: Path, *, role: str) -> tuple[tuple[int, int, int], np.ndarray, str]:
+    """Return ``(shape, affine, name)`` read from a file's header (or a DICOM folder)."""
+    _check_exists(path)
+    name = str(path)
+    if _has_suffix(path, _NIFTI_SUFFIXES):
+        header_image = _load_nifti(path, what="NIfTI header")
+        shape = tuple(int(n) for n in header_image.shape)
+        return shape_3d(shape, source=name, kind=role), RAS_TO_LPS @ header_image.affine, name
+    if path.is_dir():
+        return _sitk_geometry(_read_dicom_series(path), name, role=role)
+    import SimpleITK as sitk
+
+    reader = sitk.ImageFileReader()
+    reader.SetFileName(name)
+    try:
+        reader.ReadImageInformation()
+    except RuntimeError as error:
+        raise MaskFileError(f"{name}: cannot read image header ({_itk_reason(error)})") from error
+    dim = reader.GetDimension()
+    if dim < 3:
+        raise MaskDimensionError(f"{name}: {role} must be three-dimensional, got {dim}-D")
+    direction = np.array(reader.GetDirection()).reshape(dim, dim)
+    affine = _itk_affine(reader.GetSpacing()[:3], reader.GetOrigin()[:3], direction)
+    return shape_3d(tuple(int(n) for n in reader.GetSize()), source=name, kind=role), affine, name
 
 
 def check_same_geometry(
@@ -171,15 +168,22 @@ def check_same_geometry(
         when it is a file; only its header).
     tolerance : float
         Largest allowed distance between the two grids' corner voxel centres,
-        as a fraction of the smallest voxel spacing (default 1e-3).
+        as a fraction of the smallest voxel spacing (default 1e-3; the
+        ``geometry_tolerance`` configuration key). A relative spacing
+        difference ``d`` moves the far corner of an ``n``-voxel axis by about
+        ``n·d`` voxels, so a 0.04 % difference on 512 voxels needs a
+        tolerance above 0.2.
 
     Raises
     ------
     MaskGeometryError
-        Different grid sizes, or an affine that places the grid elsewhere.
+        Different grid sizes, or an affine that places the grid elsewhere;
+        the message says what differs (size, spacing, origin, direction).
     """
-    image_shape, image_affine, image_name = read_geometry(image)
-    mask_shape, mask_affine, mask_name = read_geometry(mask)
+    if not (np.isfinite(tolerance) and tolerance >= 0):
+        raise MaskGeometryError(f"geometry tolerance must be finite and >= 0, got {tolerance!r}")
+    image_shape, image_affine, image_name = read_geometry(image, role="image")
+    mask_shape, mask_affine, mask_name = read_geometry(mask, role="mask")
     if tuple(image_shape) != tuple(mask_shape):
         raise MaskGeometryError(
             f"{image_name}: image grid {tuple(image_shape)} differs from mask {mask_name} "
@@ -190,10 +194,43 @@ def check_same_geometry(
     distance = np.linalg.norm((image_affine @ corners - mask_affine @ corners)[:3], axis=0).max()
     spacing = np.linalg.norm(mask_affine[:3, :3], axis=0).min()
     if not distance <= tolerance * spacing:
+        differences = "; ".join(_geometry_differences(image_affine, mask_affine))
         raise MaskGeometryError(
-            f"{image_name}: image geometry differs from mask {mask_name}: grid corners are "
-            f"{distance:.4g} mm apart (tolerance {tolerance * spacing:.3g} mm)"
+            f"{image_name}: image geometry differs from mask {mask_name}: {differences}; "
+            f"grid corners are up to {distance:.4g} mm apart (tolerance {tolerance:g} × "
+            f"the smallest voxel spacing = {tolerance * spacing:.3g} mm; "
+            "raise it with the geometry_tolerance option if the grids are the same)"
         )
+
+
+def _geometry_differences(image_affine: np.ndarray, mask_affine: np.ndarray) -> list[str]:
+    """Return what differs between two grids' affines (spacing, origin, direction), as text."""
+    image_spacing = np.linalg.norm(image_affine[:3, :3], axis=0)
+    mask_spacing = np.linalg.norm(mask_affine[:3, :3], axis=0)
+    found = []
+    if not np.allclose(image_spacing, mask_spacing, rtol=1e-9, atol=0.0):
+        relative = np.abs(image_spacing - mask_spacing).max() / mask_spacing.min()
+        found.append(
+            f"spacing {_triple(image_spacing)} vs {_triple(mask_spacing)} mm "
+            f"({100 * relative:.3g} % apart)"
+        )
+    shift = float(np.linalg.norm(image_affine[:3, 3] - mask_affine[:3, 3]))
+    if shift > 0:
+        found.append(
+            f"origin {_triple(image_affine[:3, 3])} vs {_triple(mask_affine[:3, 3])} mm "
+            f"({shift:.4g} mm apart)"
+        )
+    cosines = np.sum(
+        (image_affine[:3, :3] / image_spacing) * (mask_affine[:3, :3] / mask_spacing), axis=0
+    )
+    angle = float(np.degrees(np.arccos(np.clip(cosines.min(), -1.0, 1.0))))
+    if angle > 0:
+        found.append(f"axis directions up to {angle:.3g}° apart")
+    return found or ["their affines differ"]
+
+
+def _triple(values: np.ndarray) -> str:
+    return "(" + ", ".join(f"{float(v):.6g}" for v in values) + ")"
 
 
 # --- numpy ------------------------------------------------------------------
@@ -221,10 +258,25 @@ def _mask_from_numpy(array: np.ndarray, *, spacing: object, affine: object) -> M
 
 
 def _check_exists(path: Path) -> None:
-    if not path.exists():
-        raise MaskFileError(f"{path}: no such file or directory")
+    try:
+        os.stat(path)
+    except OSError as error:
+        raise MaskFileError(f"{path}: {_missing_reason(path, error)}") from error
     if not os.access(path, os.R_OK):
         raise MaskFileError(f"{path}: permission denied")
+
+
+def _missing_reason(path: Path, error: OSError) -> str:
+    """Return why ``os.stat`` failed on a path, in words (a loop or a broken link is named)."""
+    if error.errno == errno.ELOOP:
+        return "symbolic link loop (too many levels of symbolic links; it never reaches a file)"
+    if path.is_symlink():
+        return f"broken symbolic link (it points to {os.readlink(path)}, which does not exist)"
+    if error.errno == errno.ENOENT:
+        return "no such file or directory"
+    if error.errno == errno.EACCES:
+        return "permission denied"
+    return error.strerror or str(error)
 
 
 def _read_path(path: Path) -> Mask:
@@ -232,13 +284,7 @@ def _read_path(path: Path) -> Mask:
     if path.is_dir():
         return _mask_from_sitk(_read_dicom_series(path), source_name=str(path))
     if _has_suffix(path, _NIFTI_SUFFIXES):
-        import nibabel as nib
-
-        try:
-            nifti: Any = nib.load(str(path))
-        except Exception as error:
-            raise MaskFileError(f"{path}: cannot read NIfTI file ({error})") from error
-        return _mask_from_nibabel(nifti, source_name=str(path))
+        return _mask_from_nibabel(_load_nifti(path, what="NIfTI file"), source_name=str(path))
     import SimpleITK as sitk
 
     try:
@@ -247,9 +293,102 @@ def _read_path(path: Path) -> Mask:
         if "spacing" in str(error).lower():
             # ITK refuses zero spacing while reading: a geometry problem, not a broken file.
             raise MaskGeometryError(f"{path}: unusable spacing ({_first_line(error)})") from error
-        kind = "image file" if _has_suffix(path, _ITK_SUFFIXES) else "file (unknown format?)"
-        raise MaskFileError(f"{path}: cannot read {kind} ({_first_line(error)})") from error
+        raise MaskFileError(f"{path}: {_itk_read_problem(path, error)}") from error
     return _mask_from_sitk(image, source_name=str(path))
+
+
+def _itk_read_problem(path: Path, error: RuntimeError) -> str:
+    """Return why SimpleITK could not read a file that exists, in words."""
+    kind = "image file" if _has_suffix(path, _ITK_SUFFIXES) else "file (unknown format?)"
+    import SimpleITK as sitk
+
+    reader = sitk.ImageFileReader()
+    reader.SetFileName(str(path))
+    try:
+        reader.ReadImageInformation()
+    except RuntimeError:
+        return f"cannot read {kind} ({_itk_reason(error)})"
+    size = " × ".join(str(n) for n in reader.GetSize())
+    # The header reads, the voxels do not: a file cut short (a copy or download
+    # interrupted) or damaged; ITK's own reason is often a stale errno text.
+    return (
+        f"cannot read the voxel data of the {kind}: it is truncated or corrupt "
+        f"(its header reads, size {size}; ITK: {_itk_reason(error)})"
+    )
+
+
+def _itk_reason(error: Exception) -> str:
+    """Return the informative line of an ITK error, without the stale errno text ITK appends.
+
+    ITK adds ``Reason: <strerror(errno)>`` whatever the failure, so a file that
+    exists but is cut short reads "No such file or directory"; that line is
+    dropped and the one before it (what ITK was doing) kept.
+    """
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    lines = [line for line in lines if not line.startswith("Reason:")] or lines
+    if not lines:
+        return type(error).__name__
+    # "ITK ERROR: MetaImageIO(0x55...): File cannot be read: ..." -> after the object's address.
+    return re.sub(r"^.*?\(0x[0-9a-fA-F]+\):\s*", "", lines[-1])
+
+
+def _load_nifti(path: Path, *, what: str) -> Any:
+    """Return the nibabel image of a NIfTI file, refusing a zero voxel size nibabel would hide.
+
+    nibabel replaces a zero ``pixdim`` by 1 mm (with a notice on stderr that
+    does not name the file); when no sform places the grid (``sform_code`` 0)
+    the affine then rests on that invented 1 mm, so such a file is refused.
+    With an sform the affine is the sform's and the file is read as it says.
+    """
+    import nibabel as nib
+    from nibabel.imageglobals import logger
+
+    _check_nifti_pixdim(path)
+    # Checked above, so nibabel's notice would only repeat it without the file name.
+    # (nibabel's LoggingOutputSuppressor leaves logging's last-resort handler printing.)
+    was_disabled, logger.disabled = logger.disabled, True
+    try:
+        return nib.load(str(path))
+    except Exception as error:
+        raise MaskFileError(f"{path}: cannot read {what} ({error})") from error
+    finally:
+        logger.disabled = was_disabled
+
+
+def _check_nifti_pixdim(path: Path) -> None:
+    """Raise MaskGeometryError when a NIfTI header's grid rests on a zero or non-finite pixdim."""
+    header = _raw_nifti_header(path)
+    if header is None or int(header["sform_code"]) > 0:
+        return
+    pixdim = np.asarray(header["pixdim"][1:4], dtype=np.float64)
+    if np.all(np.isfinite(pixdim)) and np.all(pixdim != 0):
+        return
+    source = "qform" if int(header["qform_code"]) > 0 else "pixdim (no qform or sform)"
+    raise MaskGeometryError(
+        f"{path}: NIfTI voxel size pixdim[1:4] = {pixdim.tolist()} has a zero or non-finite "
+        f"entry and the grid is placed by its {source}; nibabel would read it as 1 mm. "
+        "Set the true voxel size (pixdim) or an sform in the file"
+    )
+
+
+def _raw_nifti_header(path: Path) -> Any:
+    """Return a NIfTI file's header as stored (no fixes applied), or None when unreadable."""
+    import io
+
+    import nibabel as nib
+    from nibabel.openers import ImageOpener
+
+    try:
+        with ImageOpener(str(path)) as handle:
+            data = handle.read(540)
+        for header_class in (nib.Nifti1Header, nib.Nifti2Header):
+            try:
+                return header_class.from_fileobj(io.BytesIO(data), check=False)
+            except Exception:
+                continue
+    except Exception:
+        return None  # nib.load below says what is wrong with the file
+    return None
 
 
 def _read_dicom_series(folder: Path) -> Any:
@@ -300,18 +439,16 @@ def _itk_affine(spacing: Any, origin: Any, direction: np.ndarray) -> np.ndarray:
     return affine
 
 
-def _sitk_geometry(image: Any, name: str) -> tuple[tuple[int, int, int], np.ndarray, str]:
+def _sitk_geometry(
+    image: Any, name: str, *, role: str
+) -> tuple[tuple[int, int, int], np.ndarray, str]:
     dim = image.GetDimension()
     if dim < 3:
-        raise MaskDimensionError(f"{name}: image is {dim}-D, expected 3-D")
+        raise MaskDimensionError(f"{name}: {role} must be three-dimensional, got {dim}-D")
     size = tuple(int(n) for n in image.GetSize())
     direction = np.array(image.GetDirection()).reshape(dim, dim)
     affine = _itk_affine(image.GetSpacing()[:3], image.GetOrigin()[:3], direction)
-    return _geometry_shape(size, name), affine, name
-
-
-def _geometry_shape(shape: tuple[int, ...], name: str) -> tuple[int, int, int]:
-    return shape_3d(shape, source=name)
+    return shape_3d(size, source=name, kind=role), affine, name
 
 
 def _mask_from_sitk(image: Any, *, source_name: str) -> Mask:

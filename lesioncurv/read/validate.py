@@ -20,12 +20,13 @@ __all__ = [
 _SINGULAR_RELATIVE_DETERMINANT = 1e-6
 
 
-def shape_3d(shape: tuple[int, ...], *, source: str) -> tuple[int, int, int]:
+def shape_3d(shape: tuple[int, ...], *, source: str, kind: str = "mask") -> tuple[int, int, int]:
     """Return the 3-D shape a mask of ``shape`` is read as, dropping trailing singleton axes.
 
     A 4-D (or 5-D, as NIfTI stores some 3-D masks) image whose extra axes all
     have length 1 is a 3-D mask in disguise and is accepted; anything else that
-    is not 3-D raises :class:`MaskDimensionError`.
+    is not 3-D raises :class:`MaskDimensionError`. ``kind`` ("mask" or
+    "image") is what the message calls the volume.
     """
     shape = tuple(int(n) for n in shape)
     if len(shape) > 3 and all(n == 1 for n in shape[3:]):
@@ -37,10 +38,10 @@ def shape_3d(shape: tuple[int, ...], *, source: str) -> tuple[int, int, int]:
             else ""
         )
         raise MaskDimensionError(
-            f"{source}: mask must be three-dimensional, got {len(shape)}-D shape {shape}{hint}"
+            f"{source}: {kind} must be three-dimensional, got {len(shape)}-D shape {shape}{hint}"
         )
     if min(shape) < 1:
-        raise MaskDimensionError(f"{source}: mask has an empty axis, shape {shape}")
+        raise MaskDimensionError(f"{source}: {kind} has an empty axis, shape {shape}")
     return (shape[0], shape[1], shape[2])
 
 
