@@ -13,15 +13,16 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
 
 from lesioncurv._version import __version__
-from lesioncurv.config import load_config
+from lesioncurv.config import ExtractionConfig, load_config
 from lesioncurv.descriptors import (
     SHAPE_FEATURES,
     Column,
+    DescriptorOptions,
     curvature_descriptors,
     describe_curvature_columns,
     mesh_surface_area,
@@ -41,10 +42,14 @@ from lesioncurv.mesh import euler_characteristic
 from lesioncurv.read import Mask, check_same_geometry, read_mask
 from lesioncurv.surface import Surface
 
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
+
 __all__ = [
     "IDENTITY_COLUMNS",
     "SHAPE_MODE",
     "TIMING_COLUMNS",
+    "LesionKeywords",
     "LesionResult",
     "configured_curvatures",
     "configured_surfaces",
@@ -85,17 +90,6 @@ TIMING_COLUMNS: tuple[str, ...] = tuple(column.name for column in _TIMING)
 SHAPE_PREFIX = "shape_"
 
 
-def _descriptor_options(config: Mapping[str, Any]) -> dict[str, Any]:
-    return {
-        "methods": config["methods"],
-        "percentiles": config["percentiles"],
-        "spectrum_bins": config["spectrum"],
-        "flat_tolerance": config["flat_tolerance"],
-        "directions": config["directions"],
-        "alignment_angle_degrees": config["alignment_angle_degrees"],
-    }
-
-
 def _surface_columns(name: str, mode: str) -> list[Column]:
     # n_vertices is among the descriptor columns already.
     return [
@@ -119,11 +113,10 @@ def describe_row_columns(config: Mapping[str, Any] | str | Path | None = None) -
         Column(f"{SHAPE_PREFIX}{feature.name}", feature.unit, feature.meaning)
         for feature in SHAPE_FEATURES
     ]
-    options = _descriptor_options(config)
     for surface in config["surfaces"]:
         name = surface["name"]
         columns += _surface_columns(name, surface["mode"])
-        columns += describe_curvature_columns(prefix=f"{name}_", **options)
+        columns += describe_curvature_columns(prefix=f"{name}_", options=config.descriptors)
     return columns
 
 
@@ -158,7 +151,7 @@ def _identity_cells(
 
 
 def _surface_cells(
-    named: NamedSurface, options: Mapping[str, Any], *, r_eq: float
+    named: NamedSurface, options: DescriptorOptions, *, r_eq: float
 ) -> tuple[dict[str, Any], str]:
     """Return the columns of one named surface and a warning about them ("" if none)."""
     name, surface = named.name, named.surface
@@ -166,7 +159,7 @@ def _surface_cells(
         # The surface mode lost this lesion (e.g. smoothing erased a tiny
         # one): its columns are NaN, and the row says why.
         columns = _surface_columns(name, "") + describe_curvature_columns(
-            prefix=f"{name}_", **options
+            prefix=f"{name}_", options=options
         )
         warning = f"{name}: the surface mode gave no surface for this lesion"
         return {column.name: float("nan") for column in columns}, warning
@@ -183,7 +176,7 @@ def _surface_cells(
         euler_characteristic=euler_characteristic(surface.faces),
         slice_axis=slice_axis_from_affine(surface.region_affine),
         prefix=f"{name}_",
-        **options,
+        options=options,
     )
     cells.update(descriptors)
     nonfinite = sum(1 for value in descriptors.values() if not np.isfinite(value))
@@ -203,7 +196,7 @@ def _surface_cells(
 def _lesion_row(
     raw: Surface,
     surfaces: tuple[NamedSurface, ...],
-    config: Mapping[str, Any],
+    config: ExtractionConfig,
     *,
     case_id: str,
     image: str,
@@ -216,9 +209,8 @@ def _lesion_row(
     shape = surface_shape_features(raw, prefix=SHAPE_PREFIX)
     row.update(shape)
     r_eq = shape[f"{SHAPE_PREFIX}r_eq"]
-    options = _descriptor_options(config)
     for named in surfaces:
-        cells, warning = _surface_cells(named, options, r_eq=r_eq)
+        cells, warning = _surface_cells(named, config.descriptors, r_eq=r_eq)
         row.update(cells)
         if warning:
             warnings.append(warning)
@@ -234,21 +226,29 @@ def _image_name(image: Any, mask: Mask) -> str:
     return str(image) if isinstance(image, str | Path) else f"<{type(image).__name__}>"
 
 
-def _lesion_results(
-    mask: Any,
-    *,
-    label: int | list[int] | None,
-    config: Mapping[str, Any] | str | Path | None,
-    image: Any,
-    case_id: str | None,
-) -> Iterator[LesionResult]:
+class LesionKeywords(TypedDict, total=False):
+    """The keyword arguments of :func:`extract` and :func:`describe_lesions`, each optional
+    (None when not given; see :func:`extract`)."""
+
+    label: int | list[int] | None
+    config: Mapping[str, Any] | str | Path | None
+    image: Any
+    case_id: str | None
+
+
+def _lesion_results(mask: Any, keywords: LesionKeywords, function: str) -> Iterator[LesionResult]:
     """Yield :func:`describe_lesions` one lesion at a time (see there)."""
+    unknown = [name for name in keywords if name not in LesionKeywords.__annotations__]
+    if unknown:
+        raise TypeError(f"{function}() got an unexpected keyword argument {unknown[0]!r}")
     started = time.perf_counter()
-    config = load_config(config)
+    config = load_config(keywords.get("config"))
     mask = mask if isinstance(mask, Mask) else read_mask(mask)
-    image_name = _image_name(image, mask)
+    image_name = _image_name(keywords.get("image"), mask)
+    case_id = keywords.get("case_id")
     if case_id is None:
         case_id = Path(mask.source).name if mask.source and not mask.source.startswith("<") else ""
+    label = keywords.get("label")
     labels = [label] if isinstance(label, int) else label
     if labels is None:
         labels = config["labels"]
@@ -269,14 +269,7 @@ def _lesion_results(
         started = time.perf_counter()
 
 
-def describe_lesions(
-    mask: Any,
-    *,
-    label: int | list[int] | None = None,
-    config: Mapping[str, Any] | str | Path | None = None,
-    image: Any = None,
-    case_id: str | None = None,
-) -> list[LesionResult]:
+def describe_lesions(mask: Any, **keywords: Unpack[LesionKeywords]) -> list[LesionResult]:
     """Return one :class:`~lesioncurv.lesions.LesionResult` per lesion of a mask.
 
     Each holds the lesion's ``raw`` surface (the shape features' mesh), every
@@ -287,17 +280,10 @@ def describe_lesions(
     less memory when only the rows are wanted (it holds one lesion's fields
     at a time, this function all of them).
     """
-    return list(_lesion_results(mask, label=label, config=config, image=image, case_id=case_id))
+    return list(_lesion_results(mask, keywords, "describe_lesions"))
 
 
-def extract(
-    mask: Any,
-    *,
-    label: int | list[int] | None = None,
-    config: Mapping[str, Any] | str | Path | None = None,
-    image: Any = None,
-    case_id: str | None = None,
-) -> list[dict[str, Any]]:
+def extract(mask: Any, **keywords: Unpack[LesionKeywords]) -> list[dict[str, Any]]:
     """Return one flat dict per lesion of a mask: the CSV rows of :func:`row_columns`.
 
     These are the rows of :func:`describe_lesions`, made one lesion at a time.
@@ -306,15 +292,15 @@ def extract(
     ----------
     mask : path, Mask, SimpleITK/nibabel image
         Anything :func:`lesioncurv.read_mask` accepts.
-    label : int or list of int, optional
+    label : int or list of int, optional, keyword-only
         Label(s) to describe; overrides the configuration's ``labels``. None
         (and no labels in the configuration) describes every nonzero label.
-    config : mapping, path or None
+    config : mapping, path or None, keyword-only
         Extraction configuration (see :func:`lesioncurv.config.load_config`).
-    image : path or image, optional
+    image : path or image, optional, keyword-only
         The image the mask segments. Only its geometry is used: it must lie on
         the mask's voxel grid, else :class:`~lesioncurv.errors.MaskGeometryError`.
-    case_id : str, optional
+    case_id : str, optional, keyword-only
         Written in the ``case_id`` column (default: the mask file's name).
 
     Raises
@@ -322,5 +308,4 @@ def extract(
     LesioncurvError
         Unreadable or invalid mask, image/mask mismatch, absent or empty label.
     """
-    results = _lesion_results(mask, label=label, config=config, image=image, case_id=case_id)
-    return [result.row for result in results]
+    return [result.row for result in _lesion_results(mask, keywords, "extract")]

@@ -171,6 +171,15 @@ def test_missing_file_names_the_file(tmp_path):
         extract(tmp_path / "nothing.nii.gz")
 
 
+@pytest.mark.parametrize("function", [extract, describe_lesions])
+def test_an_unknown_keyword_is_refused_before_any_work(function, tmp_path):
+    """extract and describe_lesions share one keyword set (LesionKeywords); a typo is no option."""
+    with pytest.raises(
+        TypeError, match=f"{function.__name__}\\(\\) got an unexpected keyword argument 'lable'"
+    ):
+        function(tmp_path / "nothing.nii.gz", lable=1)
+
+
 def test_multi_surface_rows_carry_each_surface(tmp_path):
     from lesioncurv.surface import SURFACE_MODES
 
