@@ -9,7 +9,7 @@ Prints markdown tables (the ones in ``docs/surfaces.md``):
    |H − H_true| / |H_true|, and the RMSE of G (1/mm²);
 2. spicules — a 8 mm ball with one 1.5 mm wide, 8 mm long spicule: how far the
    surface reaches along the spicule and how curved its tip is;
-3. conditioning — triangle-area spread and the SPEC "paper" vs "area"
+3. conditioning — triangle-area spread and the "paper" vs "area"
    weighting, with and without relaxation / short-edge collapse.
 
 Ground truth: ``phantoms.ground_truth`` (exact curvature at the nearest surface

@@ -17,10 +17,10 @@ valence 8, its neighbours 4). The analysis point is the centre vertex.
   only the two 2-colourable lattices).
 
 w = the method's value at the analysis point divided by the undamped
-reference's (SPEC.md): Laplace–Beltrami H for the mean methods, vertex
-(angle-deficit) Gaussian for the Gaussian ones, compared as
-κ_G = sign(G)·√|G|. The references' own w is 1 by definition; their raw
-values are printed instead. Nothing is fitted.
+reference's (docs/methods.md, "The paper's claims and what was measured"):
+Laplace–Beltrami H for the mean methods, vertex (angle-deficit) Gaussian for
+the Gaussian ones, compared as κ_G = sign(G)·√|G|. The references' own w is 1
+by definition; their raw values are printed instead. Nothing is fitted.
 """
 
 from __future__ import annotations

@@ -34,7 +34,7 @@ GRIDS: dict[int, tuple[int, int]] = {820: (41, 20), 220: (22, 10)}
 JITTERS = (0.1, 0.3)
 #: Mean-curvature fields of the four methods (package defaults: tip normals,
 #: weighting="paper", Eq. 10), the paper's first; then the triangular mean with
-#: the package's other transfer weighting (SPEC "Weighting variants").
+#: the package's other transfer weighting (docs/methods.md, "Weighting variants").
 MEAN_METHODS: tuple[tuple[str, str], ...] = (
     ("H_triangular", "triangular"),
     ("H_laplace_beltrami", "Laplace-Beltrami"),

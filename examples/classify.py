@@ -189,7 +189,8 @@ def feature_sets(
     - ``shape``: IBSI shape features;
     - ``<surface>:<method>``: one method's descriptors on one surface;
     - ``<surface>:triangular_H_pct``: area-weighted percentiles of triangular
-      H (absolute and × R_eq), the descriptor of SPEC.md's reference study;
+      H (absolute and × R_eq), the descriptor of the independent study in
+      docs/methods.md ("The paper's claims and what was measured");
     - ``<surface>:curvature``: every curvature descriptor of one surface;
     - ``<a>+<b>:curvature`` and ``<a>+<b>:triangular``: multi-scale rows;
     - ``<surface>:curvature+shape``;

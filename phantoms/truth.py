@@ -4,8 +4,9 @@ Query points (typically mesh vertices, world mm) are projected onto the shape's
 surface ``F = 0`` — in closed form for the sphere, torus and ellipsoid, by a
 vectorised Newton iteration on the closest-point conditions otherwise — and the
 curvature of the level set is computed there from the exact gradient and
-Hessian of ``F`` (Goldman 2005). Signs follow SPEC.md: outward normals
-(``F < 0`` inside), a sphere of radius R has H = +1/R, G = +1/R², k1 ≥ k2.
+Hessian of ``F`` (Goldman 2005). Signs follow docs/methods.md ("Conventions"):
+outward normals (``F < 0`` inside), a sphere of radius R has H = +1/R,
+G = +1/R², k1 ≥ k2.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ def level_set_curvature(gradient: np.ndarray, hessian: np.ndarray) -> dict[str, 
     Returns
     -------
     dict
-        ``H``, ``G``, ``k1``, ``k2`` (n,), in 1/mm and 1/mm², SPEC signs for
+        ``H``, ``G``, ``k1``, ``k2`` (n,), in 1/mm and 1/mm², the package's signs for
         ``F < 0`` inside; ``normal`` (outward unit normal), ``d1``, ``d2``
         (unit principal directions of k1 and k2), each (n, 3).
 
@@ -38,7 +39,7 @@ def level_set_curvature(gradient: np.ndarray, hessian: np.ndarray) -> dict[str, 
     -----
     The shape operator is ``P·Hess F·P/|grad F|`` with ``P = I - n nᵀ``,
     restricted to the tangent plane; on a sphere ``F = |x| - R`` it is ``I/R``,
-    positive as the SPEC requires. Its trace/2 and determinant equal
+    positive as the package's convention requires. Its trace/2 and determinant equal
     Goldman's mean and Gaussian curvature formulas (with the mean sign flipped
     to the outward convention).
     """
@@ -253,7 +254,7 @@ def ground_truth(shape: Shape, points: np.ndarray) -> dict[str, np.ndarray]:
     Returns
     -------
     dict of arrays
-        ``H``, ``G``, ``k1``, ``k2`` (n,) — SPEC signs and units (1/mm, 1/mm²);
+        ``H``, ``G``, ``k1``, ``k2`` (n,) — the package's signs and units (1/mm, 1/mm²);
         ``foot_points`` (n, 3) — nearest surface points, world mm;
         ``distance`` (n,) — ``|point - foot|`` in mm;
         ``signed_distance`` (n,) — the same, negative for points inside;

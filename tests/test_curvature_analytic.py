@@ -181,7 +181,7 @@ def test_triangular_mean_equals_literal_eq5() -> None:
     omega = 2 * np.arctan(num / den) + np.where(den < 0, 2 * np.pi * np.sign(num), 0.0)
     np.testing.assert_allclose(fc["G_triangular"], omega / area, rtol=1e-10, atol=1e-12)
 
-    # Eq. 21 literally: SPEC's m_a, m_b and D_t
+    # Eq. 21 literally: m_a, m_b and D_t as docs/methods.md reads them ("Principal direction")
     def proj(x: np.ndarray) -> np.ndarray:
         x0 = x / np.linalg.norm(x, axis=-1, keepdims=True)
         return np.eye(3) - x0[..., :, None] * x0[..., None, :]

@@ -2,8 +2,9 @@
 
 Everything here is computed once per mesh by :func:`mesh_geometry` and reused
 by :func:`lesioncurv.curvature.curvatures` and
-:func:`lesioncurv.curvature.face_curvatures` (docs/methods.md, "Conventions"
-and "Vertex normals and the normal/angle circularity"; paper Eqs. 2, 6–10).
+:func:`lesioncurv.curvature.face_curvatures` (docs/methods.md, "Per-face
+building blocks" and "Vertex normals and the normal/angle circularity"; paper
+Eqs. 2, 6–10).
 
 Corner convention. Face ``t`` has corners ``k = 0, 1, 2`` at vertices
 ``x_0, x_1, x_2`` (``a, b, c`` in the paper). Edge ``E_k`` is the edge

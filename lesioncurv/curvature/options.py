@@ -21,7 +21,8 @@ __all__ = ["MAX_NORMAL_ITERATIONS", "NORMAL_RULES", "WEIGHTINGS", "CurvatureOpti
 #: the normal/angle circularity").
 NORMAL_RULES = ("tip", "angle", "area", "max")
 
-#: Transfer weightings of Eq. 10 (docs/methods.md, "Transfer weights").
+#: Transfer weightings of Eq. 10 (docs/methods.md, "Transfer (Eq. 10) and the
+#: weighting option").
 WEIGHTINGS = ("paper", "area")
 
 #: Most re-averagings of the tip-angle normals (docs/methods.md, "Vertex

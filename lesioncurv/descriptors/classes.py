@@ -2,7 +2,8 @@
 
 **By shape index** (Koenderink & van Doorn, "Surface shape and curvature
 scales", Image Vision Comput. 10:557–565, 1992), with S in [−1, 1] and the sign
-convention of SPEC.md (+1 cap on a sphere with outward normals, −1 cup). The
+convention of docs/methods.md, "Conventions" (+1 cap on a sphere with outward normals,
+−1 cup). The
 seven classes and their exact intervals, symmetric about the saddle:
 
 ==========  ====================
