@@ -69,6 +69,21 @@ def test_derived_case_ids_are_unique_when_stems_repeat(tmp_path):
     assert derive_case_id(7, "/x/lesion.mha") == "7_lesion"
 
 
+def test_labels_read_back_as_themselves(tmp_path):
+    cases_csv = write(
+        tmp_path / "l.csv", "Mask,Label\na.nii,2\nb.nii,3.0\nc.nii,\nd.nii,2147483647\n"
+    )
+    assert [c.label for c in read_cases_csv(cases_csv)] == [2, 3, None, 2147483647]
+
+
+def test_repeated_lesion_rows_are_allowed_with_ids_or_other_labels(tmp_path):
+    # With an ID column the user says both rows are meant (e.g. two readers of one mask).
+    with_ids = write(tmp_path / "ids.csv", "ID,Mask\nP1-a,m.nii\nP1-b,m.nii\n")
+    assert [c.case_id for c in read_cases_csv(with_ids)] == ["P1-a", "P1-b"]
+    labels = write(tmp_path / "labels.csv", "Mask,Label\nm.nii,1\nm.nii,2\n")
+    assert [c.label for c in read_cases_csv(labels)] == [1, 2]
+
+
 def test_excel_byte_order_mark_is_accepted(tmp_path):
     cases_csv = write(tmp_path / "bom.csv", "Image,Mask\n,m.nii\n", encoding="utf-8-sig")
     assert [c.case_id for c in read_cases_csv(cases_csv)] == ["1_m"]
@@ -79,8 +94,15 @@ def test_excel_byte_order_mark_is_accepted(tmp_path):
     [
         ("Image,Label\nimg.nii,1\n", "no 'Mask' column"),
         ("", "empty"),
-        ("Mask,Label\nm.nii,one\n", "Label 'one' is not an integer"),
-        ("Mask,Label\nm.nii,1.5\n", "not an integer"),
+        ("Mask,Label\nm.nii,one\n", "Label 'one' is not a label (an integer from 1 to"),
+        ("Mask,Label\nm.nii,1.5\n", "not a label"),
+        ("Mask,Label\nm.nii,1e20\n", "Label '1e20' is not a label"),
+        ("Mask,Label\nm.nii,12345678901234567890\n", "is not a label"),
+        ("Mask,Label\nm.nii,2147483648\n", "is not a label"),
+        ("Mask,Label\nm.nii,0\n", "Label '0' is not a label"),
+        ("Mask,Label\nm.nii,-2\n", "is not a label"),
+        ("Mask,Label\nm.nii,1\nm.nii,1\n", "row 2 (line 3): repeats row 1 (line 2)"),
+        ("Image,Mask\ni.nii,m.nii\n,x.nii\ni.nii,./m.nii\n", "row 3 (line 4): repeats row 1"),
         ("Mask,Image\n,img.nii\n", "empty 'Mask' cell"),
         ("Mask,ID\na.nii,P1\nb.nii,P1\n", "repeats row 1"),
         ("Mask,Mask\na.nii,b.nii\n", "duplicate column"),

@@ -14,6 +14,7 @@ from test_batch_support import FAKE_COLUMNS, fake_extract, make_cases, read_rows
 from lesioncurv.batch import (
     BatchError,
     OutputConflictError,
+    csvio,
     format_cell,
     read_cases_csv,
     run_batch,
@@ -122,6 +123,7 @@ def test_resume_drops_torn_line_and_the_block_before_it(clean_run, tmp_path):
     torn = "\n".join(lines[:cut_line]) + "\n" + lines[cut_line][:25]
     output = tmp_path / "features.csv"
     output.write_text(torn, encoding="utf-8")
+    _copy_sidecar(clean, output)
     summary = run(cases_csv, output, log_file=tmp_path / "log.txt")
     # cases 1 and 2 survive; case 3 (before the torn line) and the rest run again
     assert (summary.skipped, summary.ok, summary.failed) == (2, 4, 1)
@@ -170,12 +172,69 @@ def test_changed_columns_or_config_are_refused(clean_run, tmp_path):
     assert fresh.skipped == 0 and read_rows(output) == read_rows(clean)
 
 
-def test_header_checked_even_without_sidecar(clean_run, tmp_path):
+def _copy_sidecar(source: Path, output: Path) -> None:
+    sidecar = Path(f"{source}.batch.json")
+    Path(f"{output}.batch.json").write_bytes(sidecar.read_bytes())
+
+
+def test_header_checked_even_with_an_empty_sidecar(clean_run, tmp_path):
     cases_csv, clean = clean_run
     output = tmp_path / "features.csv"
     output.write_bytes(clean.read_bytes().replace(b"n_lesions", b"n_lesion", 1))
+    Path(f"{output}.batch.json").write_bytes(b"")  # as a kill while it is written leaves it
     with pytest.raises(OutputConflictError, match="column 9 is 'n_lesion'"):
         run(cases_csv, output)
+
+
+def test_rows_without_a_sidecar_are_not_resumed(clean_run, tmp_path):
+    cases_csv, clean = clean_run
+    output = tmp_path / "features.csv"
+    output.write_bytes(clean.read_bytes())
+    sidecar = Path(f"{output}.batch.json")
+    for _ in range(2):  # the refusal leaves no sidecar behind, so it repeats
+        with pytest.raises(
+            OutputConflictError, match=r"has rows but no features\.csv\.batch\.json"
+        ):
+            run(cases_csv, output, config={"normals": "angle"})
+        assert not sidecar.exists() and output.read_bytes() == clean.read_bytes()
+    sidecar.write_bytes(b"")  # the documented way to force it: only the header is checked
+    assert run(cases_csv, output).skipped == 6
+    output.write_bytes(clean.read_bytes().split(b"\n", 1)[0] + b"\n")  # a header alone is no work
+    sidecar.unlink()
+    assert run(cases_csv, output).ok == 6
+
+
+def test_a_full_disk_leaves_rows_in_finishing_order_with_a_warning(tmp_path, monkeypatch, caplog):
+    cases_csv = make_cases(tmp_path, ["a_slow0.3.nii", "b.nii"])
+    output = tmp_path / "features.csv"
+
+    class Full:
+        free = 0
+
+    monkeypatch.setattr("lesioncurv.batch.csvio.shutil.disk_usage", lambda path: Full)
+    with caplog.at_level(logging.WARNING, logger="lesioncurv.batch"):
+        summary = run(cases_csv, output, jobs=2)
+    assert summary.all_ok
+    assert sorted(row["case_id"] for row in read_rows(output)) == ["1_a_slow0.3", "2_b"]
+    assert "no room for the reordered copy" in caplog.text
+    monkeypatch.undo()
+    assert run(cases_csv, output).skipped == 2  # the re-run reorders, nothing fails
+    assert [row["case_id"] for row in read_rows(output)] == ["1_a_slow0.3", "2_b"]
+
+
+def test_a_failed_append_is_a_clear_error(tmp_path, monkeypatch):
+    cases_csv = make_cases(tmp_path, ["a.nii"])
+
+    write_all = csvio._write_all
+
+    def no_space_for_rows(descriptor, data):
+        if b"1_a," in data:  # the case's row, not the header or the sidecar
+            raise OSError(28, "No space left on device")
+        write_all(descriptor, data)
+
+    monkeypatch.setattr(csvio, "_write_all", no_space_for_rows)
+    with pytest.raises(BatchError, match="cannot append the rows of 1_a .*disk or quota is full"):
+        run(cases_csv, tmp_path / "features.csv")
 
 
 def test_corrupt_middle_line_is_refused(clean_run, tmp_path):
@@ -184,6 +243,7 @@ def test_corrupt_middle_line_is_refused(clean_run, tmp_path):
     lines = clean.read_text(encoding="utf-8").split("\n")
     lines[3] = "garbage"
     output.write_text("\n".join(lines), encoding="utf-8")
+    _copy_sidecar(clean, output)
     with pytest.raises(OutputConflictError, match="line 4: 1 cells"):
         run(cases_csv, output)
 

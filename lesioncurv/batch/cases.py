@@ -16,6 +16,8 @@ __all__ = ["CASE_ID_COLUMNS", "Case", "derive_case_id", "read_cases_csv"]
 CASE_ID_COLUMNS: tuple[str, ...] = ("case_id", "ID")
 #: Columns the reader consumes itself; every other column is copied to the output rows.
 _CONSUMED_COLUMNS = frozenset({"Image", "Mask", "Label", *CASE_ID_COLUMNS})
+#: Largest label a mask can hold once read (labels are read as int32 at most).
+MAX_LABEL = 2**31 - 1
 #: Suffixes stripped from a mask's file name to make its stem (longest first).
 _MASK_SUFFIXES = (".nii.gz", ".nrrd.gz", ".mha.gz", ".nii", ".nrrd", ".nhdr", ".mha", ".mhd")
 
@@ -74,16 +76,59 @@ def _resolve(path_text: str, folder: str) -> str:
 
 
 def _parse_label(text: str, where: str) -> int | None:
-    """Return the label of a ``Label`` cell; an empty cell means the default (None)."""
+    """Return the label of a ``Label`` cell; an empty cell means the default (None).
+
+    ``"2"`` and ``"2.0"`` (as spreadsheets write it) are label 2. A label must be
+    an integer from 1 to :data:`MAX_LABEL`, written so that it reads back as
+    itself: ``1e20`` or ``12345678901234567890`` are refused, not rounded.
+    """
     if text == "":
         return None
+    problem = f"{where}: Label {text!r} is not a label (an integer from 1 to {MAX_LABEL})"
     try:
-        number = float(text)
+        number = int(text)
     except ValueError:
-        raise CasesFileError(f"{where}: Label {text!r} is not an integer") from None
-    if not number.is_integer():
-        raise CasesFileError(f"{where}: Label {text!r} is not an integer")
-    return int(number)
+        try:
+            value = float(text)
+        except ValueError:
+            raise CasesFileError(problem) from None
+        # Only a plain decimal such as "3.0": exponents and huge values would be rounded.
+        if not (value.is_integer() and abs(value) <= MAX_LABEL and "e" not in text.lower()):
+            raise CasesFileError(problem) from None
+        number = int(value)
+    if not 1 <= number <= MAX_LABEL:
+        raise CasesFileError(problem)
+    return number
+
+
+def _check_repeated_lesions(cases: list[Case], lines: list[str], where: str) -> None:
+    """Refuse two rows that name the same mask, image and label (one lesion, two rows)."""
+    first: dict[tuple[str, str | None, int | None], int] = {}
+    for number, case in enumerate(cases):
+        key = (case.mask, case.image, case.label)
+        if key in first:
+            raise CasesFileError(
+                f"{lines[number]}: repeats {lines[first[key]].removeprefix(where + ', ')} "
+                f"(mask {case.mask}, label {case.label or 'default'}): each lesion would get "
+                "two rows; remove the repeated row, or give the CSV an ID column if both "
+                "are meant"
+            )
+        first[key] = number
+
+
+def _checked_header(records: list[list[str]], where: str) -> list[str]:
+    """Return the header of a cases CSV's records, or raise CasesFileError saying what is wrong."""
+    if not records:
+        raise CasesFileError(f"{where}: cases CSV is empty (it needs a header with 'Mask')")
+    header = [name.strip() for name in records[0]]
+    if "Mask" not in header:
+        raise CasesFileError(
+            f"{where}: cases CSV has no 'Mask' column (columns: {', '.join(header) or 'none'})"
+        )
+    duplicated = sorted({name for name in header if header.count(name) > 1})
+    if duplicated:
+        raise CasesFileError(f"{where}: duplicate column(s) {', '.join(duplicated)}")
+    return header
 
 
 def read_cases_csv(path: str | os.PathLike[str]) -> list[Case]:
@@ -105,8 +150,9 @@ def read_cases_csv(path: str | os.PathLike[str]) -> list[Case]:
     ------
     CasesFileError
         The file cannot be read or decoded, has no ``Mask`` column, a row has
-        no mask or a non-integer label, or two rows share a case id. The
-        message names the file (and the row's line).
+        no mask or a label that is not an integer from 1 to :data:`MAX_LABEL`,
+        two rows share a case id, or (without an id column) two rows name the
+        same mask, image and label. The message names the file (and the row's line).
     """
     where = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(where))
@@ -119,20 +165,12 @@ def read_cases_csv(path: str | os.PathLike[str]) -> list[Case]:
         ) from error
     except (UnicodeDecodeError, csv.Error) as error:
         raise CasesFileError(f"{where}: not a readable CSV file ({error})") from error
-    if not records:
-        raise CasesFileError(f"{where}: cases CSV is empty (it needs a header with 'Mask')")
-    header = [name.strip() for name in records[0]]
-    if "Mask" not in header:
-        raise CasesFileError(
-            f"{where}: cases CSV has no 'Mask' column (columns: {', '.join(header) or 'none'})"
-        )
-    duplicated = sorted({name for name in header if header.count(name) > 1})
-    if duplicated:
-        raise CasesFileError(f"{where}: duplicate column(s) {', '.join(duplicated)}")
+    header = _checked_header(records, where)
     id_column = next((name for name in CASE_ID_COLUMNS if name in header), None)
     extra_columns = [name for name in header if name not in _CONSUMED_COLUMNS]
 
     cases: list[Case] = []
+    case_lines: list[str] = []
     first_line_of: dict[str, int] = {}
     for row_number, record in enumerate(records[1:], start=1):
         line = f"{where}, row {row_number} (line {row_number + 1})"
@@ -158,4 +196,8 @@ def read_cases_csv(path: str | os.PathLike[str]) -> list[Case]:
         first_line_of[case_id] = row_number
         extra = {name: cells[name] for name in extra_columns}
         cases.append(Case(case_id=case_id, mask=mask, image=image, label=label, extra=extra))
+        case_lines.append(line)
+    if id_column is None:
+        # Without ids the row number tells repeated rows apart, so nothing else would.
+        _check_repeated_lesions(cases, case_lines, where)
     return cases

@@ -10,21 +10,28 @@ Invariants the runner relies on:
   ``\\n``. On resume that partial line is dropped and so is the block of the
   line before it, which might be incomplete too; the case is simply run again.
 - A sidecar ``<output>.batch.json`` records the columns, configuration and
-  lesioncurv version; resuming with different ones is refused, never mixed. The
-  sidecar is also locked for the whole run, so two batches cannot write to the
-  same output at once.
+  lesioncurv version; resuming with different ones is refused, never mixed, and
+  so is resuming an output that has rows but no sidecar (nothing to check
+  against; an empty sidecar, as a kill while it is written leaves, only checks
+  the header). The sidecar is also locked for the whole run, so two batches
+  cannot write to the same output at once.
 - When a run finishes, the file is rewritten (atomically) in the order of the
-  cases list, so the output does not depend on the number of workers.
+  cases list, so the output does not depend on the number of workers. That
+  needs room for a second copy: without it the rows stay complete, in the order
+  cases finished, and a warning says so (a full disk never fails a finished run).
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
+import errno
 import io
 import json
+import logging
 import math
 import os
+import shutil
 from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -47,6 +54,9 @@ __all__ = [
 REQUIRED_COLUMNS: tuple[str, ...] = ("case_id", "status", "error", "source", "label", "component")
 _SIDECAR_SUFFIX = ".batch.json"
 _SIDECAR_FORMAT = 1
+#: errno values that mean "the disk (or quota) is full".
+_NO_SPACE = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+logger = logging.getLogger("lesioncurv.batch")
 
 
 def format_cell(value: Any) -> str:
@@ -201,6 +211,7 @@ class ResultsFile:
         self.dropped_partial = False
         self._descriptor: int | None = None
         self._sidecar: int | None = None
+        self._sidecar_created = False
         self._case_index = header.index("case_id")
         self._status_index = header.index("status")
 
@@ -219,7 +230,8 @@ class ResultsFile:
         """Return the output opened for appending, keeping finished cases when resuming.
 
         With ``resume`` an existing file must have the same header and its
-        sidecar the same configuration and version; its ok blocks are kept and
+        sidecar the same configuration and version (a file with rows and no
+        sidecar is refused: nothing says what it was made with); its ok blocks are kept and
         every other block (error rows, a possibly torn last block) is removed so
         that those cases run again; blocks of cases not in ``case_ids`` are kept
         as they are (nothing is lost). Without ``resume`` an existing file is
@@ -258,7 +270,7 @@ class ResultsFile:
         except OSError as error:
             results.close()
             raise BatchError(
-                f"{results.path}: cannot write the output ({error.strerror or error})"
+                f"{results.path}: {_write_problem(error, 'cannot write the output')}"
             ) from error
         except BaseException:
             results.close()
@@ -268,7 +280,11 @@ class ResultsFile:
     def _lock_sidecar(self) -> None:
         """Open and lock ``<output>.batch.json`` so no second batch writes the same output."""
         sidecar_path = self.path + _SIDECAR_SUFFIX
-        self._sidecar = os.open(sidecar_path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            self._sidecar = os.open(sidecar_path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+            self._sidecar_created = True
+        except FileExistsError:
+            self._sidecar = os.open(sidecar_path, os.O_RDWR, 0o644)
         try:
             import fcntl
         except ImportError:  # Windows: no advisory locks; one batch per output is on the user
@@ -285,6 +301,8 @@ class ResultsFile:
     def _check_sidecar(self, meta: Mapping[str, Any]) -> None:
         """Refuse to resume when the sidecar records other columns, config or version."""
         assert self._sidecar is not None
+        if self._sidecar_created and _has_rows(self.path):
+            self._refuse_without_sidecar()
         os.lseek(self._sidecar, 0, os.SEEK_SET)
         raw = b""
         while chunk := os.read(self._sidecar, 1 << 16):
@@ -310,6 +328,22 @@ class ResultsFile:
             )
         if previous.get("columns") != meta["columns"]:
             raise OutputConflictError(f"{self.path} was written with other columns; {advice}")
+
+    def _refuse_without_sidecar(self) -> None:
+        """Raise OutputConflictError: rows without a sidecar cannot be checked against this run."""
+        sidecar_path = self.path + _SIDECAR_SUFFIX
+        # Remove the sidecar the lock just created, or the next run would take it
+        # for one torn by a kill and resume unchecked.
+        with contextlib.suppress(OSError):
+            os.unlink(sidecar_path)
+        raise OutputConflictError(
+            f"{self.path} has rows but no {os.path.basename(sidecar_path)} beside it (the "
+            "record of the configuration, columns and version it was written with), so "
+            "resuming cannot check that its rows match this run; use another output file, or "
+            "resume=False (--no-resume) to start it afresh, or, if you know its rows were made "
+            f"with this configuration, create an empty sidecar (touch {sidecar_path}) to resume "
+            "with only the header checked"
+        )
 
     def _write_sidecar(self, meta: Mapping[str, Any]) -> None:
         """Record what the output was made with (in place: the lock stays on this inode)."""
@@ -384,23 +418,61 @@ class ResultsFile:
         return Block(case_id, lines, ok)
 
     def append(self, block: Block) -> None:
-        """Write one case's block durably (one write, then fsync)."""
-        assert self._descriptor is not None, "ResultsFile is closed"
-        _write_all(self._descriptor, "".join(block.lines).encode("utf-8"))
-        os.fsync(self._descriptor)
+        """Write one case's block durably (one write, then fsync).
 
-    def finish(self, case_order: Sequence[str]) -> None:
-        """Rewrite the file in ``case_order`` (unknown cases last, in file order), atomically."""
+        Raises
+        ------
+        BatchError
+            The write failed (a full disk, ...); the blocks written before stay
+            whole and a re-run resumes after them.
+        """
+        assert self._descriptor is not None, "ResultsFile is closed"
+        try:
+            _write_all(self._descriptor, "".join(block.lines).encode("utf-8"))
+            os.fsync(self._descriptor)
+        except OSError as error:
+            doing = f"cannot append the rows of {block.case_id}"
+            raise BatchError(
+                f"{self.path}: {_write_problem(error, doing)}; the cases written before "
+                "are kept: re-run the same command to resume"
+            ) from error
+
+    def finish(self, case_order: Sequence[str]) -> bool:
+        """Rewrite the file in ``case_order`` (unknown cases last, in file order), atomically.
+
+        Returns whether the file is now in that order. The rewrite needs room
+        for a second copy beside the file; without it (checked first, and on a
+        write that fails for want of space) the file is left complete in the
+        order the cases finished and a warning is logged: a full disk never
+        fails a finished batch.
+        """
         with open(self.path, encoding="utf-8", newline="") as handle:
-            lines = _split_lines(handle.read())
+            text = handle.read()
         blocks: dict[str, Block] = {}
-        for line in lines[1:]:
+        for line in _split_lines(text)[1:]:
             case_id = _parse_line(line)[self._case_index]
             block = blocks.setdefault(case_id, Block(case_id, [], True))
             block.lines.append(line)
         rank = {case_id: number for number, case_id in enumerate(case_order)}
         ordered = sorted(blocks.values(), key=lambda b: rank.get(b.case_id, len(rank)))
-        self._rewrite(ordered)
+        if [b.case_id for b in ordered] == list(blocks):
+            return True  # already in case order: nothing to copy
+        needed = len(text.encode("utf-8"))
+        try:
+            if shutil.disk_usage(os.path.dirname(os.path.abspath(self.path))).free < needed:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            self._rewrite(ordered)
+        except OSError as error:
+            if error.errno not in _NO_SPACE:
+                raise
+            logger.warning(
+                "%s: rows left in the order the cases finished, not the cases list's: no "
+                "room for the reordered copy (%s free needed); every row is there",
+                self.path,
+                f"{needed / 2**20:.1f} MiB",
+            )
+            return False
+        return True
 
     def close(self) -> None:
         """Close the output and release the lock."""
@@ -410,6 +482,25 @@ class ResultsFile:
                 with contextlib.suppress(OSError):
                     os.close(descriptor)
                 setattr(self, name, None)
+
+
+def _has_rows(path: str) -> bool:
+    """Return whether a CSV file holds a line after its header (reads only its start)."""
+    with open(path, "rb") as handle:
+        start = b""
+        while chunk := handle.read(1 << 16):
+            start += chunk
+            first_end = start.find(b"\n")
+            if first_end >= 0 and start[first_end + 1 :].strip():
+                return True
+        return False
+
+
+def _write_problem(error: OSError, doing: str) -> str:
+    """Return a failed write's message: what was being done and why, a full disk named as such."""
+    if error.errno in _NO_SPACE:
+        return f"{doing} (the disk or quota is full: {error.strerror})"
+    return f"{doing} ({error.strerror or error})"
 
 
 def _first_difference(found: Sequence[str], expected: Sequence[str]) -> str:
