@@ -19,6 +19,7 @@ __all__ = [
     "MaskGeometryError",
     "MaskValueError",
     "MeshError",
+    "OutputError",
 ]
 
 
@@ -57,3 +58,18 @@ class MeshError(LesioncurvError, ValueError):
 
 class ConfigError(LesioncurvError, ValueError):
     """A configuration has unknown keys or bad values."""
+
+
+class OutputError(LesioncurvError, OSError):
+    """An output file (mesh, report, configuration) cannot be written; the message
+    names the file and why (a missing folder, no permission, a full disk)."""
+
+
+def output_error(path: object, what: str, error: OSError) -> OutputError:
+    """Return the :class:`OutputError` of a failed write of ``what`` to ``path``."""
+    reason = error.strerror or str(error)
+    if isinstance(error, FileNotFoundError):
+        reason = "its folder does not exist"
+    elif isinstance(error, IsADirectoryError):
+        reason = "it is a folder"
+    return OutputError(f"{path}: cannot write the {what} ({reason})")
