@@ -23,7 +23,8 @@ masks of a ``lesioncurv lidc export`` folder (use only development patients).
 Run from the repository root::
 
     python benchmarks/bench_surface_quality.py                 # all modes, ~2 min
-    python benchmarks/bench_surface_quality.py --modes sdf_gauss_detail --lidc lidc_dev/
+    python benchmarks/bench_surface_quality.py --modes sdf_gauss_detail --lidc lidc_dev/ \
+        --lidc-limit 400 --cohort-per-class 0
 """
 
 from __future__ import annotations
@@ -129,7 +130,7 @@ def tally_mode(mode: str, masks: Iterable[Path], tally: Tally) -> None:
             tally.volume_vs_raw = max(tally.volume_vs_raw, abs(volume / raw_volume - 1))
 
 
-def mask_sets(lidc: Path | None, cohort_per_class: int) -> dict[str, list[Path]]:
+def mask_sets(lidc: Path | None, cohort_per_class: int, lidc_limit: int) -> dict[str, list[Path]]:
     sets = {
         "phantoms": sorted((ROOT / "phantoms" / "data").glob("*.nii.gz")),
         "pyradiomics": sorted((ROOT / "tests" / "data" / "pyradiomics").glob("*label*.nrrd")),
@@ -142,7 +143,10 @@ def mask_sets(lidc: Path | None, cohort_per_class: int) -> dict[str, list[Path]]
         sets["cohort"] = sorted((folder / "masks").glob("*.nii.gz"))
     if lidc is not None:
         with (lidc / "cases.csv").open(newline="") as stream:
-            sets["lidc"] = [lidc / row["Mask"] for row in csv.DictReader(stream)]
+            rows = list(csv.DictReader(stream))
+        # Every k-th annotation, so a limit still spans the patients.
+        step = max(1, len(rows) // lidc_limit) if lidc_limit else 1
+        sets["lidc"] = [lidc / row["Mask"] for row in rows[::step]]
     return sets
 
 
@@ -151,8 +155,11 @@ def main() -> None:
     parser.add_argument("--modes", default=",".join(SURFACE_MODES), help="comma-separated")
     parser.add_argument("--lidc", type=Path, help="folder of a `lesioncurv lidc export`")
     parser.add_argument("--cohort-per-class", type=int, default=4)
+    parser.add_argument(
+        "--lidc-limit", type=int, default=0, help="about this many LIDC masks, evenly spread"
+    )
     args = parser.parse_args()
-    sets = mask_sets(args.lidc, args.cohort_per_class)
+    sets = mask_sets(args.lidc, args.cohort_per_class, args.lidc_limit)
     print(
         "| masks | mode | lesions | failures | extra sheets | χ changes | slivers | fallbacks "
         "| mirror ΔV, ΔA: flip / reflect | max ΔV vs voxels | max ΔV vs raw | time (s) |"

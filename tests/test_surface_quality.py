@@ -177,3 +177,37 @@ def test_gauss_bonnet_column_is_each_surfaces_own(name):
             two_pi_chi = row[f"{surface}_gauss_bonnet_2pi_chi"]
             assert row[f"{surface}_vertex_G_integral"] == pytest.approx(two_pi_chi, abs=1e-9)
             assert two_pi_chi == pytest.approx(2 * np.pi * round(two_pi_chi / (2 * np.pi)))
+
+
+def test_mirror_images_give_the_same_row_within_the_cohorts_spread(tmp_path):
+    """Issue #12's target: every default descriptor within 1e-6 of its spread over a cohort."""
+    from lesioncurv import extract
+    from lesioncurv.rows import TIMING_COLUMNS
+    from phantoms.cohort import write_cohort
+
+    write_cohort(tmp_path, n_per_class=2, seed=5, images=False)
+    rows, mirrored = [], []
+    for path in sorted((tmp_path / "masks").glob("*.nii.gz")):
+        mask = read_mask(path)
+        (row,) = extract(mask)
+        rows.append(row)
+        for mirror in _mirrors(mask):
+            (twin,) = extract(mirror)
+            mirrored.append((row, twin))
+    numeric = [
+        key
+        for key, value in rows[0].items()
+        if isinstance(value, float) and key not in TIMING_COLUMNS and not key.startswith("spacing")
+    ]
+    spread = {key: np.nanstd([row[key] for row in rows]) for key in numeric}
+    worst = 0.0
+    for row, twin in mirrored:
+        for key in numeric:
+            a, b = row[key], twin[key]
+            if np.isnan(a) and np.isnan(b):
+                continue
+            # A column fixed by topology (∫G dA = 4π on every ball) spreads by
+            # rounding only: judge it against its size instead.
+            scale = max(spread[key], 1e-9 * max(abs(a), 1.0))
+            worst = max(worst, abs(a - b) / scale)
+    assert worst <= 1e-6
