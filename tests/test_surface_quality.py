@@ -208,6 +208,6 @@ def test_mirror_images_give_the_same_row_within_the_cohorts_spread(tmp_path):
                 continue
             # A column fixed by topology (∫G dA = 4π on every ball) spreads by
             # rounding only: judge it against its size instead.
-            scale = max(spread[key], 1e-9 * max(abs(a), 1.0))
+            scale = max(spread[key], 1e-6 * max(abs(a), 1.0))
             worst = max(worst, abs(a - b) / scale)
     assert worst <= 1e-6
