@@ -23,7 +23,7 @@ EXEMPT = {("lesioncurv/cli.py", "_parser")}
 #: TEMPORARY: functions being split by the surface rewrite now in progress
 #: (lesioncurv/surface/). Remove each entry when its function is short again;
 #: test_temporary_allowance_is_still_needed fails once it is.
-TEMPORARY_ALLOWANCE = {("lesioncurv/surface/build.py", "surface_from_mask")}
+TEMPORARY_ALLOWANCE: set[tuple[str, str]] = set()
 
 
 def _is_kernel(node: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:

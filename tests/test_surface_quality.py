@@ -182,7 +182,7 @@ def test_gauss_bonnet_column_is_each_surfaces_own(name):
 def test_mirror_images_give_the_same_row_within_the_cohorts_spread(tmp_path):
     """Issue #12's target: every default descriptor within 1e-6 of its spread over a cohort."""
     from lesioncurv import extract
-    from lesioncurv.rows import TIMING_COLUMNS
+    from lesioncurv.rows import IDENTITY_COLUMNS, TIMING_COLUMNS
     from phantoms.cohort import write_cohort
 
     write_cohort(tmp_path, n_per_class=2, seed=5, images=False)
@@ -194,10 +194,13 @@ def test_mirror_images_give_the_same_row_within_the_cohorts_spread(tmp_path):
         for mirror in _mirrors(mask):
             (twin,) = extract(mirror)
             mirrored.append((row, twin))
+    # The descriptors: not where the lesion is (identity, provenance: a reflected
+    # affine puts it elsewhere), not how long it took.
+    skipped = set(TIMING_COLUMNS) | set(IDENTITY_COLUMNS)
     numeric = [
         key
         for key, value in rows[0].items()
-        if isinstance(value, float) and key not in TIMING_COLUMNS and not key.startswith("spacing")
+        if isinstance(value, float) and key not in skipped and not key.startswith("diagnostics_")
     ]
     spread = {key: np.nanstd([row[key] for row in rows]) for key in numeric}
     worst = 0.0

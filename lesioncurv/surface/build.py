@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -107,16 +108,8 @@ def _label_boxes(
     def index_box(index: tuple[np.ndarray, ...]) -> tuple[slice, ...]:
         return original(tuple(slice(int(i.min()), int(i.max()) + 1) for i in index))
 
-    if wanted is not None and wanted <= _MAX_LABEL_FOR_FIND_OBJECTS:
-        box = ndimage.find_objects(crop, max_label=wanted)[wanted - 1]
-        if box is None:
-            raise LabelError(_absent_message(wanted, labels, source))
-        return {wanted: original(box)}
     if wanted is not None:
-        index = np.nonzero(np.equal(crop, wanted))
-        if len(index[0]) == 0:
-            raise LabelError(_absent_message(wanted, labels, source))
-        return {wanted: index_box(index)}
+        return {wanted: _wanted_box(crop, wanted, original, index_box, labels, source)}
     if largest <= _MAX_LABEL_FOR_FIND_OBJECTS:
         boxes = ndimage.find_objects(crop)
         return {value + 1: original(box) for value, box in enumerate(boxes) if box is not None}
@@ -125,6 +118,26 @@ def _label_boxes(
         if value != 0:
             result[int(value)] = index_box(np.nonzero(crop == value))
     return result
+
+
+def _wanted_box(
+    crop: np.ndarray,
+    wanted: int,
+    original: Callable[[tuple[slice, ...]], tuple[slice, ...]],
+    index_box: Callable[[tuple[np.ndarray, ...]], tuple[slice, ...]],
+    labels: np.ndarray,
+    source: str,
+) -> tuple[slice, ...]:
+    """Return the box of one label in the nonzero crop (LabelError when it is absent)."""
+    if wanted <= _MAX_LABEL_FOR_FIND_OBJECTS:
+        box = ndimage.find_objects(crop, max_label=wanted)[wanted - 1]
+        if box is None:
+            raise LabelError(_absent_message(wanted, labels, source))
+        return original(box)
+    index = np.nonzero(np.equal(crop, wanted))
+    if len(index[0]) == 0:
+        raise LabelError(_absent_message(wanted, labels, source))
+    return index_box(index)
 
 
 def _absent_message(wanted: int, labels: np.ndarray, source: str) -> str:
@@ -163,6 +176,55 @@ class _Lesion:
     label: int
     component: int
     touches_border: bool
+
+
+def _checked_options(
+    mode: str, options: Options | Mapping[str, Any] | None, components: str, connectivity: int
+) -> Options:
+    """Return the mode's validated options, once, before any mask is read; ValueError else."""
+    if components not in COMPONENT_RULES:
+        raise ValueError(f"components must be one of {COMPONENT_RULES}, got {components!r}")
+    if connectivity not in _CONNECTIVITY_NEIGHBOURS:
+        raise ValueError(f"connectivity must be 1, 2 or 3, got {connectivity!r}")
+    return mode_options(mode, options)
+
+
+def _integer_label(label: object, source: str) -> int | None:
+    """Return ``label`` as an int (None stays None); LabelError when it is not a whole number."""
+    if label is None:
+        return None
+    if isinstance(label, bool | np.bool_) or not float(label).is_integer():  # type: ignore[arg-type]
+        raise LabelError(f"{source}: label must be an integer, got {label!r}")
+    return int(label)  # type: ignore[call-overload]
+
+
+def _lesions_of_label(
+    labels: np.ndarray,
+    affine: np.ndarray,
+    box: tuple[slice, ...],
+    value: int,
+    components: str,
+    connectivity: int,
+    source: str,
+) -> Iterator[tuple[_Lesion, str]]:
+    """Yield each lesion of one label (the label, or each component) and how errors name it."""
+    region = np.equal(labels[box], value)
+    start = np.array([s.start for s in box])
+    touches_border = bool(
+        any(s.start == 0 or s.stop == n for s, n in zip(box, labels.shape, strict=True))
+    )
+    pieces = _components(region, connectivity) if components == "split" else [region]
+    for number, piece in enumerate(pieces, start=1):
+        piece_region, piece_start = _trim(piece)
+        what = f"{source}: label {value}" + (f" component {number}" if len(pieces) > 1 else "")
+        lesion = _Lesion(
+            region=piece_region,
+            region_affine=crop_affine(affine, start + piece_start),
+            label=value,
+            component=number if components == "split" else 0,
+            touches_border=touches_border,
+        )
+        yield lesion, what
 
 
 def _lesion_surface(
@@ -231,95 +293,55 @@ def surface_from_mask(
         "split": one surface per connected component of each label, largest
         first (``Surface.component`` = 1, 2, ...).
     mode : str
-        Surface mode, a key of :data:`SURFACE_MODES`. Default
-        :data:`DEFAULT_SURFACE_MODE` (``"sdf_gauss_detail"``); ``"raw"`` is the
-        paper's marching cubes at 0.5 of the binary mask (IBSI's recipe).
+        A key of :data:`SURFACE_MODES`; default :data:`DEFAULT_SURFACE_MODE`.
+        ``"raw"`` is marching cubes at 0.5 of the binary mask (IBSI's recipe).
     connectivity : {1, 2, 3}
-        Voxel connectivity: 1 = faces (6 neighbours), 2 = faces and edges (18),
-        3 = faces, edges and corners (26). It decides which voxels form one
-        component, and in ``raw`` mode also the mesh topology: with 2 or 3,
-        voxels that share an edge are joined by a tube; with 1 they are meshed
-        as separate sheets. No closed manifold can join voxels that share only a
-        corner, so with 3 such voxels are one component but separate sheets.
+        6, 18 or 26 neighbours: which voxels form one component and, in ``raw``
+        mode, whether edge-sharing voxels are joined by a tube (2, 3) or not (1);
+        corner-sharing voxels are never joined (docs/surfaces.md).
     options : the mode's options class (e.g. SdfGaussOptions), mapping or None
         Mode parameters in physical units; a mapping is validated into the
-        mode's options class (see :data:`SURFACE_MODES`), missing keys take
-        their defaults.
+        mode's options class, missing keys take their defaults.
     min_edge_fraction : float
-        Mesh conditioning: collapse edges shorter than this fraction of the
-        smallest voxel spacing (0 = off), keeping the closed manifold (see
-        :func:`lesioncurv.surface.conditioning.collapse_short_edges`).
+        Also collapse edges shorter than this fraction of the smallest spacing
+        (0 = off; :func:`~lesioncurv.surface.conditioning.collapse_short_edges`).
     validate : bool
         Check every mesh is a closed oriented 2-manifold with positive volume
-        (raises :class:`~lesioncurv.errors.MeshError` otherwise; that would be
-        a bug).
+        (:class:`~lesioncurv.errors.MeshError` otherwise: that would be a bug).
 
     Returns
     -------
     list of Surface
-        Ordered by label, then component. Vertices are world mm (LPS) as
-        float64, faces int64 counter-clockwise seen from outside.
+        By label, then component; vertices world mm (LPS) float64, faces int64
+        counter-clockwise seen from outside.
 
     Raises
     ------
     LabelError
         ``label`` is absent, or the mask has no nonzero voxel.
-    ValueError
-        Unknown ``mode``, ``components`` or ``connectivity``.
-    ConfigError
-        An option the mode does not have, or a bad option value.
+    ValueError, ConfigError
+        Unknown ``mode``, ``components`` or ``connectivity``; a bad option.
 
     Notes
     -----
-    The label array is first re-indexed (a view: transposes and reversed
-    strides) so its axes point along +x, +y, +z as nearly as possible. Flipped,
-    permuted, reflected or zero-padded versions of one mask therefore give the
-    identical mesh. Each lesion is meshed on its own bounding box (plus the
-    margin the mode needs), never the whole volume.
+    Every component is meshed on its own crop in a content-chosen orientation,
+    with the raw mesh's sheets and Euler characteristic, and level-set modes
+    keep the voxel volume (docs/surfaces.md, "Faithful to the mask"). Flipped,
+    permuted, reflected or zero-padded versions of one mask give mirrored or
+    identical meshes.
     """
-    if components not in COMPONENT_RULES:
-        raise ValueError(f"components must be one of {COMPONENT_RULES}, got {components!r}")
-    if connectivity not in _CONNECTIVITY_NEIGHBOURS:
-        raise ValueError(f"connectivity must be 1, 2 or 3, got {connectivity!r}")
-    # Checked once, before any mask is read or lesion meshed.
-    chosen = mode_options(mode, options)
+    chosen = _checked_options(mode, options, components, connectivity)
     mask_object: Mask = read_mask(mask)
     source = mask_object.source
-    if label is not None:
-        if isinstance(label, (bool, np.bool_)) or not float(label).is_integer():
-            raise LabelError(f"{source}: label must be an integer, got {label!r}")
-        label = int(label)
     labels, affine = canonicalise(mask_object.labels, mask_object.affine)
-    boxes = _label_boxes(labels, label, source)
-    surfaces = []
-    for value in sorted(boxes):
-        box = boxes[value]
-        region = np.equal(labels[box], value)
-        start = np.array([s.start for s in box])
-        touches_border = bool(
-            any(s.start == 0 or s.stop == n for s, n in zip(box, labels.shape, strict=True))
+    boxes = _label_boxes(labels, _integer_label(label, source), source)
+    min_edge_length = min_edge_fraction * float(mask_object.spacing.min())
+    build = partial(_lesion_surface, mode=mode, options=chosen, connectivity=connectivity)
+    build = partial(build, min_edge_length=min_edge_length, validate=validate, source=source)
+    return [
+        build(lesion, what=what)
+        for value in sorted(boxes)
+        for lesion, what in _lesions_of_label(
+            labels, affine, boxes[value], value, components, connectivity, source
         )
-        pieces = _components(region, connectivity) if components == "split" else [region]
-        for number, piece in enumerate(pieces, start=1):
-            piece_region, piece_start = _trim(piece)
-            what = f"{source}: label {value}" + (f" component {number}" if len(pieces) > 1 else "")
-            lesion = _Lesion(
-                region=piece_region,
-                region_affine=crop_affine(affine, start + piece_start),
-                label=value,
-                component=number if components == "split" else 0,
-                touches_border=touches_border,
-            )
-            surfaces.append(
-                _lesion_surface(
-                    lesion,
-                    mode=mode,
-                    options=chosen,
-                    connectivity=connectivity,
-                    min_edge_length=min_edge_fraction * float(mask_object.spacing.min()),
-                    validate=validate,
-                    source=source,
-                    what=what,
-                )
-            )
-    return surfaces
+    ]

@@ -92,7 +92,9 @@ def _lower_envelope(
 
 
 @njit(cache=True, error_model="numpy")
-def _squared_distance_to_background(mask: np.ndarray, spacing: np.ndarray) -> np.ndarray:
+# C901 allowed (a numba kernel): the separable exact EDT, one pass per axis with its
+# lower-envelope branches, kept as one compiled loop nest (no per-line Python call)
+def _squared_distance_to_background(mask: np.ndarray, spacing: np.ndarray) -> np.ndarray:  # noqa: C901
     """Return the exact squared Euclidean distance (mm²) of every voxel to the nearest False one.
 
     Separable: the distance along axis 0 first (a forward and a backward

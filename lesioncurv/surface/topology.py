@@ -51,7 +51,9 @@ def _count_cycles(successor: np.ndarray, vertex_of: np.ndarray, n_vertices: int)
 
 
 @njit(cache=True)
-def _reverse_edges(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+# C901 allowed (a numba kernel): the counting sort of directed edges and the reverse
+# look-up among a head's few edges, one compiled pass without temporaries
+def _reverse_edges(faces: np.ndarray, n_vertices: int) -> np.ndarray:  # noqa: C901
     """Return, per directed edge ``3f+i`` (corner i to corner i+1 of face f), its reverse edge.
 
     Returns an empty array unless every directed edge occurs once and its
