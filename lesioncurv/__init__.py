@@ -28,6 +28,11 @@ from lesioncurv.errors import (
     MaskValueError,
     MeshError,
 )
+from lesioncurv.kernel_cache import configure_cache as _configure_cache
+
+# Before any kernel module imports numba: a read-only install caches its
+# compiled kernels in a per-user folder instead of compiling in every process.
+_configure_cache()
 
 if TYPE_CHECKING:
     from lesioncurv.config import load_config

@@ -3,7 +3,8 @@
 Sub-commands: ``extract`` (masks → CSV), ``batch`` (a PyRadiomics-style cases
 CSV → CSV, parallel, resumable), ``mesh`` (surface with curvature fields for
 VTK/ParaView/3D Slicer), ``phantom`` (analytic phantoms as NIfTI), ``config``
-(print the default configuration), ``report`` (pictures).
+(print the default configuration), ``report`` (pictures), ``warmup`` (compile
+the kernels into the cache, e.g. while building a container).
 
 Exit status: 0 only when every case succeeded; 1 when some case failed (its
 error row says why); 2 for bad command-line usage or an unusable
@@ -28,6 +29,10 @@ EXIT_OK = 0
 EXIT_CASES_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+
+#: ``extract`` of at most this many masks runs them in its own process (no worker
+#: start, no warm-up) unless --jobs, --case-timeout or --memory-limit asks for workers.
+IN_PROCESS_MAX_MASKS = 8
 
 
 def _size(text: str) -> int:
@@ -224,13 +229,30 @@ def _parser() -> argparse.ArgumentParser:
     report.add_argument("--label", type=_positive_int, default=None)
     report.add_argument("--config", help="YAML or JSON configuration")
     report.add_argument("--columns", nargs="+", default=None, help="descriptors to plot (cohort)")
+
+    warmup = commands.add_parser(
+        "warmup",
+        help="compile the kernels into the cache (container builds)",
+        description="Compile (or load) the numba kernels a configuration uses, so that later "
+        "runs on this machine start at once: run it once while building a container image or "
+        "after installing on a cluster. The cache is beside the installed source, in "
+        "NUMBA_CACHE_DIR when set, or in a per-user folder when the install is read-only.",
+    )
+    warmup.add_argument("--config", help="YAML or JSON configuration (default: the defaults)")
+    warmup.add_argument(
+        "--all",
+        action="store_true",
+        help="every surface mode, normal rule, weighting and method, whatever the configuration",
+    )
     from lesioncurv.datasets import register_commands
 
     register_commands(commands, _COMMANDS)  # data-set adapters: `lesioncurv lidc ...`
     return parser
 
 
-def _run_cases(cases: Any, args: argparse.Namespace, *, scheduler: str | None = None) -> int:
+def _run_cases(
+    cases: Any, args: argparse.Namespace, *, scheduler: str | None = None, in_process: bool = False
+) -> int:
     from lesioncurv.batch import run_batch
 
     summary = run_batch(
@@ -244,6 +266,7 @@ def _run_cases(cases: Any, args: argparse.Namespace, *, scheduler: str | None = 
         resume=not args.no_resume,
         progress=False if args.quiet else None,
         log_file=args.log_file,
+        in_process=in_process,
     )
     print(f"lesioncurv: {summary}", file=sys.stderr)
     return EXIT_OK if summary.all_ok else EXIT_CASES_FAILED
@@ -257,7 +280,9 @@ def _extract(args: argparse.Namespace) -> int:
         Case(case_id=derive_case_id(number, mask), mask=str(mask), label=args.label)
         for number, mask in enumerate(args.masks, start=1)
     ]
-    return _run_cases(cases, args)
+    isolated = args.jobs is not None or args.case_timeout is not None
+    isolated = isolated or args.memory_limit is not None or len(cases) > IN_PROCESS_MAX_MASKS
+    return _run_cases(cases, args, in_process=not isolated)
 
 
 def _batch(args: argparse.Namespace) -> int:
@@ -332,6 +357,26 @@ def _report(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _warmup(args: argparse.Namespace) -> int:
+    import os
+    import time
+
+    from lesioncurv.batch.warmup import warm_up, warm_up_configs
+    from lesioncurv.config import load_config
+    from lesioncurv.kernel_cache import announce_compiling
+
+    started = time.perf_counter()
+    configs = warm_up_configs() if args.all else [load_config(args.config)]
+    if not all([warm_up(None, config, on_compile=announce_compiling) for config in configs]):
+        return EXIT_CASES_FAILED
+    where = os.environ.get("NUMBA_CACHE_DIR") or "__pycache__ beside the installed source"
+    print(
+        f"lesioncurv: kernels ready in {time.perf_counter() - started:.1f} s (cache: {where})",
+        file=sys.stderr,
+    )
+    return EXIT_OK
+
+
 _COMMANDS = {
     "extract": _extract,
     "batch": _batch,
@@ -339,6 +384,7 @@ _COMMANDS = {
     "phantom": _phantom,
     "config": _config,
     "report": _report,
+    "warmup": _warmup,
 }
 
 

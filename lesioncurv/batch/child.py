@@ -24,6 +24,7 @@ from lesioncurv.batch.protocol import (
     CaseDone,
     CaseFailed,
     CaseOutcome,
+    Compiling,
     Ready,
     RunCase,
     Start,
@@ -35,20 +36,26 @@ from lesioncurv.batch.protocol import (
 from lesioncurv.batch.warmup import warm_up
 from lesioncurv.errors import LesioncurvError
 
-__all__ = ["run_case", "serve"]
+__all__ = ["load_case_function", "run_case", "serve"]
 
 #: Exit status of a child whose parent is gone.
 _ORPHAN_EXIT_STATUS = 3
 
 
 def run_case(
-    function: Callable[..., Any], config: Mapping[str, Any] | None, case: Case
+    function: Callable[..., Any],
+    config: Mapping[str, Any] | None,
+    case: Case,
+    *,
+    interruptible: bool = False,
 ) -> CaseOutcome:
     """Return the outcome of calling the case function on one case, catching its failures.
 
     A :class:`~lesioncurv.errors.LesioncurvError` (bad input) and a
     ``MemoryError`` (the address-space limit) become their failure kinds; any
     other exception is a bug in the case function and keeps its traceback.
+    With ``interruptible`` (cases run in the batch's own process) a
+    ``KeyboardInterrupt`` propagates instead of becoming the case's failure.
     """
     started = time.perf_counter()
     try:
@@ -60,8 +67,14 @@ def run_case(
         )
         encode_message(outcome)  # fail here, as this case's error, if a value cannot travel
         return outcome
+    except KeyboardInterrupt as error:
+        if interruptible:
+            raise
+        failure: CaseRaised | CaseMemoryLimit = CaseRaised.from_exception(
+            error, detail=traceback.format_exc()
+        )
     except LesioncurvError as error:
-        failure: CaseRaised | CaseMemoryLimit = CaseRaised.from_exception(error)
+        failure = CaseRaised.from_exception(error)
     except MemoryError as error:
         failure = CaseMemoryLimit.out_of_memory(error)
     except BaseException as error:  # a bug in a case must not end the worker
@@ -81,11 +94,15 @@ def serve() -> None:
     try:
         if start.address_space_limit:
             _limit_address_space(start.address_space_limit)
-        function = _load_case_function(start.case_function)
+        function = load_case_function(start.case_function)
     except BaseException as error:
         write_message(replies, StartFailed(f"{type(error).__name__}: {error}"))
         return
-    warm_up(start.case_function, start.config)
+
+    def compiling() -> None:  # the parent then says why this start takes long
+        write_message(replies, Compiling())
+
+    warm_up(start.case_function, start.config, on_compile=compiling)
     write_message(replies, Ready())
     while isinstance(request := read_message(requests), RunCase):
         write_message(replies, run_case(function, start.config, request.case))
@@ -113,7 +130,7 @@ def _exit_when_orphaned(parent: int) -> None:
             os._exit(_ORPHAN_EXIT_STATUS)
 
 
-def _load_case_function(function: Callable[..., Any] | None) -> Callable[..., Any]:
+def load_case_function(function: Callable[..., Any] | None) -> Callable[..., Any]:
     """Return the case function, importing the default extractor when none was given."""
     if function is not None:
         return function

@@ -1,8 +1,14 @@
-"""Run cases on this machine: ``jobs`` worker slots, each a thread driving one child process.
+"""Run cases on this machine: ``jobs`` worker slots, each a thread driving one child process,
+or one after another in this process (:func:`run_in_process`).
 
 The threads only wait on pipes (the work happens in the children), so the
 parent stays responsive: results are handed to the caller's ``on_result`` in
 the main thread, which is the only writer of the output file.
+
+With the default extractor the first worker starts alone and the others only
+once it is ready: its warm-up compiles the kernels when the cache is empty (or
+loads them), so the machine compiles once and the other workers load the
+cache, instead of every worker compiling the same kernels at the same time.
 """
 
 from __future__ import annotations
@@ -13,11 +19,13 @@ from collections.abc import Callable, Sequence
 from typing import TypeAlias
 
 from lesioncurv.batch.cases import Case
+from lesioncurv.batch.child import load_case_function, run_case
 from lesioncurv.batch.errors import CaseInterrupted
 from lesioncurv.batch.parent import CaseWorker, WorkerSettings
 from lesioncurv.batch.protocol import CaseFailed, CaseOutcome
+from lesioncurv.kernel_cache import CompileNotice, announce_compiling
 
-__all__ = ["run_locally"]
+__all__ = ["run_in_process", "run_locally"]
 
 #: What a worker thread reports: a finished case, the error that ended the
 #: thread, or None when it has no more work.
@@ -56,10 +64,12 @@ def run_locally(
         )
         for n, worker in enumerate(workers)
     ]
-    for thread in threads:
-        thread.start()
     completed = False
     try:
+        if settings.case_function is None:
+            workers[0].start()  # its warm-up compiles (or loads) the kernels; the others load
+        for thread in threads:
+            thread.start()
         _hand_over(reports, len(threads), on_result)
         completed = True
     finally:
@@ -67,7 +77,8 @@ def run_locally(
             for worker in workers:
                 worker.interrupt()  # its thread then stops at once, reporting nothing more
         for thread in threads:
-            thread.join(timeout=10)
+            if thread.is_alive():
+                thread.join(timeout=10)
         for worker in workers:
             worker.close()
 
@@ -109,3 +120,24 @@ def _hand_over(
             raise report
         else:
             on_result(*report)
+
+
+def run_in_process(
+    cases: Sequence[Case],
+    *,
+    settings: WorkerSettings,
+    on_result: Callable[[Case, CaseOutcome], None],
+) -> None:
+    """Run every case in this process, one after another, calling ``on_result`` as each ends.
+
+    No worker is started and nothing is warmed up: a case's failures become
+    its outcome as in a worker, but a crash ends the process and there is no
+    time or memory limit (``settings.case_timeout`` and ``memory_limit`` must
+    be None). Ctrl-C propagates at once.
+    """
+    if settings.case_timeout is not None or settings.memory_limit is not None:
+        raise ValueError("cases run in this process cannot have a time or memory limit")
+    function = load_case_function(settings.case_function)
+    with CompileNotice(announce_compiling):
+        for case in cases:
+            on_result(case, run_case(function, settings.config, case, interruptible=True))

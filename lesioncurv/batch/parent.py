@@ -50,6 +50,7 @@ from lesioncurv.batch.protocol import (
     CaseDone,
     CaseFailed,
     CaseOutcome,
+    Compiling,
     MessageBuffer,
     Ready,
     RunCase,
@@ -57,6 +58,7 @@ from lesioncurv.batch.protocol import (
     StartFailed,
     encode_message,
 )
+from lesioncurv.kernel_cache import announce_compiling
 
 __all__ = ["CaseWorker", "WorkerSettings"]
 
@@ -401,7 +403,10 @@ class CaseWorker:
         process = self._process
         assert process is not None and process.stdout is not None
         descriptor = process.stdout.fileno()
-        while (message := self._replies.take()) is None:
+        while (message := self._replies.take()) is None or isinstance(message, Compiling):
+            if message is not None:
+                announce_compiling()  # the child's warm-up compiles: say why the start is slow
+                continue
             wait = _POLL_INTERVAL if memory_limit else 1.0
             if deadline is not None:
                 wait = max(0.0, min(wait, deadline - time.monotonic()))

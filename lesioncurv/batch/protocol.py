@@ -3,7 +3,8 @@
 Over the child's stdin the parent sends :class:`Start` once, then one
 :class:`RunCase` at a time; closing stdin asks the child to exit. Over the
 child's stdout the child answers :class:`Ready` (or :class:`StartFailed`) to
-``Start``, and :class:`CaseDone` or :class:`CaseFailed` to each ``RunCase``.
+``Start``, and :class:`CaseDone` or :class:`CaseFailed` to each ``RunCase``;
+while it starts it may first say :class:`Compiling` (once).
 
 Every message is a pickle preceded by its length (8 bytes, big-endian), so a
 reader knows where one ends. The child reads blocking (:func:`read_message`);
@@ -26,6 +27,7 @@ __all__ = [
     "CaseDone",
     "CaseFailed",
     "CaseOutcome",
+    "Compiling",
     "MessageBuffer",
     "Ready",
     "RunCase",
@@ -72,6 +74,11 @@ class RunCase:
 @dataclass(frozen=True)
 class Ready:
     """The child has loaded the case function and waits for cases."""
+
+
+@dataclass(frozen=True)
+class Compiling:
+    """The child's warm-up has begun compiling kernels (an empty cache); ``Ready`` follows."""
 
 
 @dataclass(frozen=True)

@@ -256,6 +256,23 @@ def _log_to(log_file: str | os.PathLike[str] | None) -> Iterator[None]:
         handler.close()
 
 
+def _checked_backend(
+    jobs: int | None,
+    scheduler: str | None,
+    in_process: bool,
+    case_timeout: float | None,
+    memory_limit: int | None,
+) -> _Backend:
+    """Return where the cases run, rejecting bad option values (limits need workers)."""
+    jobs = _check_options(jobs, case_timeout, memory_limit)
+    if in_process and (case_timeout is not None or memory_limit is not None or scheduler):
+        raise BatchError(
+            "cases run in this process (in_process) cannot have a case_timeout or "
+            "memory_limit, nor run on a scheduler"
+        )
+    return _Backend(scheduler, jobs, in_process)
+
+
 def _check_options(jobs: int | None, case_timeout: float | None, memory_limit: int | None) -> int:
     """Return the number of local jobs, rejecting bad option values."""
     if jobs is None:
@@ -283,6 +300,7 @@ def run_batch(
     log_file: str | os.PathLike[str] | None = None,
     case_function: Callable[..., Any] | None = None,
     columns: Sequence[str] | None = None,
+    in_process: bool = False,
 ) -> BatchSummary:
     """Return the summary of running every case into one CSV (one row per lesion).
 
@@ -297,13 +315,13 @@ def run_batch(
         Extraction configuration (validated with ``load_config``).
     jobs : int or None
         Local worker processes (default: every core this process may use).
-    scheduler : str or None
-        Address of a running ``dask.distributed`` scheduler
-        (``tcp://host:8786``) to run the cases on instead (``jobs`` is ignored).
+    scheduler, in_process : str or None, bool
+        Address of a running ``dask.distributed`` scheduler (``tcp://host:8786``)
+        to run the cases on instead (``jobs`` is ignored); or run them one after
+        another in this process (no worker start-up, warm-up or isolation: no limits).
     case_timeout, memory_limit : float, int or None
-        Seconds one case may run, and bytes of resident memory its worker
-        process may use, before the worker is killed and the case becomes a
-        ``Timeout`` or ``MemoryLimit`` error row.
+        Seconds one case may run and bytes of resident memory its worker may
+        use before it is killed: the case becomes a ``Timeout`` or ``MemoryLimit`` row.
     resume : bool
         Keep the finished (ok) cases of an existing ``output_csv`` and run only
         the others (failed cases run again); ``False`` starts afresh.
@@ -325,8 +343,7 @@ def run_batch(
     Raises
     ------
     BatchError
-        Bad options, repeated case ids, a worker that cannot start, an
-        unreachable scheduler.
+        Bad options, repeated case ids, a worker that cannot start, no scheduler.
     OutputConflictError
         ``output_csv`` holds other columns, configuration or lesioncurv
         version (when resuming), or another batch is writing to it.
@@ -335,15 +352,15 @@ def run_batch(
     """
     started = time.monotonic()
     cases = _read_unique_cases(cases)
-    jobs = _check_options(jobs, case_timeout, memory_limit)
+    backend = _checked_backend(jobs, scheduler, in_process, case_timeout, memory_limit)
     config = _validated_config(config)
-    stderr_path = None if log_file is None else os.fspath(log_file)
+    log = None if log_file is None else os.fspath(log_file)
     return _run(
         cases,
         os.fspath(output_csv),
         header=output_header(_feature_columns(config, columns), _extra_columns(cases)),
-        settings=WorkerSettings(config, case_function, case_timeout, memory_limit, stderr_path),
-        backend=_Backend(scheduler, jobs),
+        settings=WorkerSettings(config, case_function, case_timeout, memory_limit, log),
+        backend=backend,
         resume=resume,
         progress=sys.stderr.isatty() if progress is None else progress,
         log_file=log_file,
@@ -353,12 +370,16 @@ def run_batch(
 
 @dataclass(frozen=True)
 class _Backend:
-    """Where the cases run: on the Dask scheduler ``scheduler``, else in ``jobs`` local workers."""
+    """Where the cases run: in this process, on the Dask scheduler ``scheduler``, else in
+    ``jobs`` local workers."""
 
     scheduler: str | None
     jobs: int
+    in_process: bool = False
 
     def __str__(self) -> str:
+        if self.in_process:
+            return "this process"
         if self.scheduler is not None:
             return f"Dask scheduler {self.scheduler}"
         return f"{self.jobs} local worker(s)"
@@ -370,7 +391,11 @@ class _Backend:
         on_result: Callable[[Case, CaseOutcome], None],
     ) -> None:
         """Run every case, calling ``on_result`` in this thread as each one ends."""
-        if self.scheduler is not None:
+        if self.in_process:
+            from lesioncurv.batch.local_backend import run_in_process
+
+            run_in_process(cases, settings=settings, on_result=on_result)
+        elif self.scheduler is not None:
             from lesioncurv.batch.dask_backend import run_on_dask
 
             run_on_dask(cases, address=self.scheduler, settings=settings, on_result=on_result)
