@@ -9,6 +9,7 @@ the HTML table.
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -332,7 +333,8 @@ def _key_panel(fig: Any, grid: Any, data: LesionReportData) -> None:
         for description, _, value in key_values(row, surface_name=data.surface_name)
     ]
     if row.get("warnings"):
-        lines += ["", f"warnings: {row['warnings']}"]
+        # Wrapped: one long line would widen the figure and squeeze every panel.
+        lines += ["", *textwrap.wrap(f"warnings: {row['warnings']}", width=60)]
     panel.text(0.0, 1.0, "\n".join(lines), va="top", ha="left", family="monospace", fontsize=8.5)
     panel.set_title("key descriptors (the CSV row's values)", fontsize=10, loc="left")
 
