@@ -135,7 +135,9 @@ def test_mask_from_layer_gives_back_the_mask_or_reads_a_plain_layer() -> None:
 def test_present_labels_on_small_and_wide_types() -> None:
     labels = np.array([[[0, 3], [7, 3]]], dtype=np.uint8)
     assert _layers.present_labels(labels) == [3, 7]
-    assert _layers.present_labels(labels.astype(np.int32) * 1000) == [3000, 7000]
+    assert _layers.present_labels(labels.astype(np.int32) * 1000) == [3000, 7000]  # counted
+    assert _layers.present_labels(labels.astype(np.int64) << 40) == [3 << 40, 7 << 40]  # sorted
+    assert _layers.present_labels(np.zeros((0, 2, 2), np.int32)) == []
 
 
 def test_quantities_per_method_and_their_values() -> None:

@@ -87,6 +87,9 @@ COLOUR_PERCENTILE = 95.0
 #: Colour limits are rounded up to one of these times a power of ten (readable colour-bar ticks).
 _ROUND_STEPS = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
 
+#: Largest label value :func:`present_labels` counts with np.bincount (else it sorts).
+_BINCOUNT_LIMIT = 1 << 20
+
 #: Key under which lesioncurv keeps what it needs in a layer's ``metadata``.
 METADATA_KEY = "lesioncurv"
 
@@ -207,11 +210,13 @@ def lesion_config(config: Mapping[str, Any], surface: str) -> ExtractionConfig:
 def present_labels(labels: np.ndarray) -> list[int]:
     """Return the nonzero values of a non-negative integer label array, in increasing order."""
     labels = np.asarray(labels)
-    if labels.dtype.itemsize <= 2 and labels.dtype.kind in "ub":
-        present = np.flatnonzero(np.bincount(labels.ravel()))  # beats a sort on small types
-    else:
-        present = np.unique(labels)
-    return [int(label) for label in present if label > 0]
+    if labels.size == 0:
+        return []
+    if labels.dtype.kind in "ub" or (labels.dtype.kind == "i" and labels.min() >= 0):
+        if int(labels.max()) < _BINCOUNT_LIMIT:  # a count beats a sort of the whole volume
+            present = np.flatnonzero(np.bincount(labels.ravel()))
+            return [int(label) for label in present if label > 0]
+    return [int(label) for label in np.unique(labels) if label > 0]
 
 
 def mask_labels(mask: Mask) -> list[int]:

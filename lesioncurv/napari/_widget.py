@@ -13,6 +13,7 @@ are the row's.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Generator, Iterable, Mapping
 from functools import partial
 from pathlib import Path
@@ -313,9 +314,7 @@ class LesionCurvatureWidget(Container):
         if kwargs["name"] in self._viewer.layers:
             self._viewer.layers.remove(kwargs["name"])
         layer = self._viewer.add_layer(Layer.create(data, kwargs, layer_type))
-        colorbar = getattr(layer, "colorbar", None)  # napari >= 0.6
-        if colorbar is not None:
-            colorbar.visible = colour_bar
+        layer.colorbar.visible = colour_bar
 
     def _fill_table(self, computed: Computed) -> None:
         columns = [_lesion_name(result) for result in computed.results]
@@ -373,9 +372,12 @@ class LesionCurvatureWidget(Container):
         from napari.utils.notifications import show_info
         from qtpy.QtWidgets import QFileDialog
 
-        path, _chosen_filter = QFileDialog.getSaveFileName(self.native, "Save", "", filters)
+        path, chosen = QFileDialog.getSaveFileName(self.native, "Save", "", filters)
         if not path:
             return
+        suffix = re.search(r"\*(\.\w+)", chosen)
+        if not Path(path).suffix and suffix:  # a name typed without its extension
+            path += suffix.group(1)
         try:
             written = save(path)
         except LesioncurvError as error:
