@@ -83,7 +83,7 @@ N_POSES = 3
 THRESHOLD = 0.9
 
 # Per-surface columns that are counts or bookkeeping (left out of the ICC list).
-_BOOKKEEPING = ("_n_nonfinite", "_n_nan_descriptors", "_n_invalid", "shape_shape_n_undefined")
+_BOOKKEEPING = ("_n_nonfinite", "_n_nan_descriptors", "_n_invalid", "shape_n_undefined")
 
 
 def icc_3_1(table: np.ndarray) -> float:

@@ -121,7 +121,7 @@ _NOT_DESCRIPTORS = (
     "_gauss_bonnet_2pi_chi",
 )
 # IBSI shape columns that are bookkeeping.
-_NOT_SHAPE = ("shape_shape_n_undefined",)
+_NOT_SHAPE = ("shape_n_undefined",)
 
 
 # --------------------------------------------------------------------------- configuration

@@ -41,6 +41,8 @@ from lesioncurv.options import (
     check_keys,
     choice,
     custom,
+    integer,
+    number,
     parse_choice,
     parse_integer,
     parse_sequence,
@@ -182,6 +184,20 @@ class ExtractionConfig(Options, Mapping[str, Any]):
         "and its options; more than one gives multi-scale rows",
         _parse_surfaces,
         _dump_surfaces,
+    )
+    min_voxels: int = integer(
+        1,
+        "smallest lesion (voxels) that gets features; a smaller one gives a row with status "
+        "skipped that says why (PyRadiomics' minimumROISize)",
+        minimum=1,
+        maximum=MAX_LABEL,
+    )
+    geometry_tolerance: float = number(
+        1e-3,
+        "largest distance between the image's and the mask's grid corners, as a fraction of "
+        "the smallest voxel spacing, before the image is refused (a relative spacing "
+        "difference d moves an n-voxel axis's far corner by about n·d voxels)",
+        minimum=0.0,
     )
     # section() returns a dataclasses.field with a default_factory (no shared default).
     curvature: CurvatureOptions = section(CurvatureOptions, "curvature options")  # noqa: RUF009

@@ -34,7 +34,13 @@ from lesioncurv.descriptors.per_lesion import (
     QUANTITIES,
 )
 from lesioncurv.descriptors.statistics import DEFAULT_PERCENTILES
-from lesioncurv.rows import IDENTITY_COLUMNS, SHAPE_PREFIX, TIMING_COLUMNS, describe_row_columns
+from lesioncurv.rows import (
+    DIAGNOSTICS_COLUMNS,
+    IDENTITY_COLUMNS,
+    SHAPE_PREFIX,
+    TIMING_COLUMNS,
+    describe_row_columns,
+)
 from lesioncurv.surface import DEFAULT_SURFACE_MODE
 
 __all__ = ["default_column_names", "features_markdown", "main"]
@@ -101,7 +107,7 @@ class _ColumnGroups:
 
     @classmethod
     def of(cls, columns: list[Column]) -> _ColumnGroups:
-        identity = set(IDENTITY_COLUMNS) | set(TIMING_COLUMNS)
+        identity = set(IDENTITY_COLUMNS) | set(TIMING_COLUMNS) | set(DIAGNOSTICS_COLUMNS)
         return cls(
             all=columns,
             identity=[c for c in columns if c.name in identity],
@@ -139,7 +145,8 @@ def _introduction(groups: _ColumnGroups) -> list[str]:
         "",
         "Every lesion is one row with the same columns. This page lists every column of",
         f"the **default configuration** ({len(groups.all)} in all): {len(groups.identity)}",
-        f"identity and timing columns, {len(groups.shape)} IBSI shape features (`shape_*`,",
+        "identity, timing and provenance (`diagnostics_*`) columns,",
+        f"{len(groups.shape)} IBSI shape features (`shape_*`,",
         "always from the `raw` surface, IBSI's mesh recipe) and",
         f"{len(groups.curvature)} columns per configured surface, prefixed by the",
         f"surface's name (`{DEFAULT_SURFACE_MODE}_` by default; a multi-scale configuration",
@@ -193,7 +200,10 @@ _CONVENTIONS = [
     f"  ≤ −{DEFAULT_FLAT_TOLERANCE:g}, flat in between (default tolerance).",
     "- Spectra: area fraction per bin on fixed edges, with an `under` (x < first edge)",
     "  and an `over` (x > last edge) bin; inner bins are [e_i, e_i+1), the last one closed;",
-    "  each spectrum sums to 1.",
+    "  each spectrum sums to 1. The shape index lies in [−1, 1], so its spectrum has no",
+    "  `under`/`over` bins when its edges span that range (they could only be 0).",
+    "- A surface's area is `<surface>_vertex_area_total` (the per-vertex areas sum to",
+    "  the mesh's area); R_eq is `shape_r_eq` (the size normalisation of every surface).",
     f"- Principal-direction alignment: |v·e_slice|, aligned within "
     f"{DEFAULT_ALIGNMENT_ANGLE_DEGREES:g}°.",
     "- Folding index and intrinsic curvature index are FreeSurfer's",
@@ -212,9 +222,27 @@ _MISSING_VALUES = [
     "  classes and spectra, and counted in `<method>_<quantity>_n_nonfinite`;",
     "- an empty mesh or zero total area gives NaN statistics (`n_vertices`,",
     "  `vertex_area_total` show it);",
-    "- `_norm_` columns are NaN when `normalisation_radius` is not positive and finite;",
+    "- `_norm_` columns are NaN when `shape_r_eq` is not positive and finite;",
     "- `shape_n_undefined` counts the NaN shape features (degenerate lesions: a single",
-    "  voxel, a flat mesh) and `n_nan_descriptors` the NaN curvature descriptors.",
+    "  voxel, a flat mesh) and `n_nan_descriptors` the NaN curvature descriptors;",
+    "- a lesion with fewer voxels than the configuration's `min_voxels` (default 1: none)",
+    "  has `status` skipped, `error` `LesionTooSmall: ...` and NaN in every feature cell;",
+    "  its identity and `diagnostics_*` cells are filled.",
+    "",
+    "## Provenance (`diagnostics_*`)",
+    "",
+    "As in PyRadiomics, every row says what made it: the versions of numpy, scipy,",
+    "scikit-image, numba, SimpleITK, nibabel and Python (lesioncurv's is",
+    "`lesioncurv_version`); `diagnostics_config_sha256`, the SHA-256 of the full",
+    "configuration as canonical JSON (same digest, same configuration);",
+    "`diagnostics_surface_options`, every surface's mode and effective options as JSON;",
+    "`diagnostics_mask_sha256`, the SHA-256 of the **whole** mask file (a DICOM folder:",
+    "its files by sorted name; an in-memory mask: its labels and affine); the mask's",
+    "grid size, the lesion's voxel count and its bounding box in voxel indices and in",
+    "LPS mm (the voxel spacing is `spacing_i/j/k`); and `diagnostics_datetime_utc`, when",
+    "the row was computed. `diagnostics_datetime_utc` and `elapsed_s` differ between",
+    "runs of the same work (`lesioncurv.rows.TIMING_COLUMNS`): leave them out when",
+    "comparing rows. Error rows of a batch fill only the identity columns.",
 ]
 
 

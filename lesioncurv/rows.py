@@ -25,10 +25,16 @@ from lesioncurv.descriptors import (
     DescriptorOptions,
     curvature_descriptors,
     describe_curvature_columns,
-    mesh_surface_area,
     mesh_volume,
     slice_axis_from_affine,
     surface_shape_features,
+)
+from lesioncurv.diagnostics import (
+    DATETIME_COLUMN,
+    DIAGNOSTIC_COLUMNS,
+    lesion_diagnostics,
+    mask_diagnostics,
+    utc_now,
 )
 from lesioncurv.lesions import (
     SHAPE_MODE,
@@ -46,6 +52,7 @@ if TYPE_CHECKING:
     from typing_extensions import Unpack
 
 __all__ = [
+    "DIAGNOSTICS_COLUMNS",
     "IDENTITY_COLUMNS",
     "SHAPE_MODE",
     "TIMING_COLUMNS",
@@ -63,7 +70,12 @@ _IDENTITY: tuple[Column, ...] = (
     Column(
         "case_id", "", "the case's name (batch: its case_id/ID column or row number + mask stem)"
     ),
-    Column("status", "", "ok, or error (then `error` says why and the feature cells are empty)"),
+    Column(
+        "status",
+        "",
+        "ok; error (then `error` says why and the feature cells are empty); or skipped (a "
+        "lesion under min_voxels: `error` says so and the feature cells are NaN)",
+    ),
     Column("error", "", "exception type and message of a failed case; empty when ok"),
     Column("warnings", "", "things to know about an ok row (e.g. lesion touches the border)"),
     Column("source", "", "the mask file (or a description of an in-memory mask)"),
@@ -83,32 +95,39 @@ _IDENTITY: tuple[Column, ...] = (
 )
 #: Columns that say which lesion a row describes and how it was computed.
 IDENTITY_COLUMNS: tuple[str, ...] = tuple(column.name for column in _IDENTITY)
-_TIMING = (Column("elapsed_s", "s", "seconds spent on this lesion (differs between runs)"),)
-#: Columns that differ between two runs of the same work.
+_TIMING = (
+    Column("elapsed_s", "s", "seconds spent on this lesion (differs between runs)"),
+    DATETIME_COLUMN,
+)
+#: Columns that differ between two runs of the same work (leave them out of comparisons).
 TIMING_COLUMNS: tuple[str, ...] = tuple(column.name for column in _TIMING)
+#: Provenance columns (PyRadiomics' ``diagnostics_*``), after the timing columns.
+DIAGNOSTICS_COLUMNS: tuple[str, ...] = tuple(column.name for column in DIAGNOSTIC_COLUMNS)
 
 SHAPE_PREFIX = "shape_"
 
 
 def _surface_columns(name: str, mode: str) -> list[Column]:
-    # n_vertices is among the descriptor columns already.
+    # n_vertices is among the descriptor columns already, and so is the area
+    # (vertex_area_total: the per-vertex areas sum to the mesh's area).
     return [
         Column(f"{name}_n_faces", "1", f"triangles of the {mode!r} surface"),
         Column(f"{name}_mesh_volume", "mm³", f"signed volume enclosed by the {mode!r} surface"),
-        Column(f"{name}_surface_area", "mm²", f"area of the {mode!r} surface"),
     ]
 
 
 def describe_row_columns(config: Mapping[str, Any] | str | Path | None = None) -> list[Column]:
     """Return ``(name, unit, meaning)`` of every column :func:`extract` gives, in order.
 
-    Identity columns, then ``elapsed_s``, then the IBSI shape features
+    Identity columns, then the timing columns (``elapsed_s``,
+    ``diagnostics_datetime_utc``), the provenance columns
+    (:data:`DIAGNOSTICS_COLUMNS`), then the IBSI shape features
     (``shape_*``, always from the ``raw`` surface, IBSI's recipe), then for
     every configured surface its mesh counts and curvature descriptors, each
     prefixed by the surface's name (``sdf_gauss_detail_triangular_H_mean``, ...).
     """
     config = load_config(config)
-    columns = [*_IDENTITY, *_TIMING]
+    columns = [*_IDENTITY, *_TIMING, *DIAGNOSTIC_COLUMNS]
     columns += [
         Column(f"{SHAPE_PREFIX}{feature.name}", feature.unit, feature.meaning)
         for feature in SHAPE_FEATURES
@@ -147,6 +166,7 @@ def _identity_cells(
         "spacing_k": float(spacing[2]),
         "touches_border": bool(raw.touches_border),
         "elapsed_s": 0.0,
+        DATETIME_COLUMN.name: utc_now(),
     }
 
 
@@ -166,7 +186,6 @@ def _surface_cells(
     cells: dict[str, Any] = {
         f"{name}_n_faces": len(surface.faces),
         f"{name}_mesh_volume": mesh_volume(surface.vertices, surface.faces),
-        f"{name}_surface_area": mesh_surface_area(surface.vertices, surface.faces),
     }
     descriptors = curvature_descriptors(
         named.fields,
@@ -219,10 +238,24 @@ def _lesion_row(
     return row
 
 
-def _image_name(image: Any, mask: Mask) -> str:
+def _skipped_row(
+    raw: Surface, config: ExtractionConfig, columns: list[str], *, case_id: str, image: str
+) -> dict[str, Any]:
+    """Return the row of a lesion under ``min_voxels``: identity, why, NaN features."""
+    row: dict[str, Any] = dict.fromkeys(columns, float("nan"))
+    row.update(_identity_cells(raw, config, case_id=case_id, image=image))
+    voxels = int(np.count_nonzero(raw.region))
+    row["status"] = "skipped"
+    row["error"] = (
+        f"LesionTooSmall: {voxels} voxel(s), fewer than min_voxels = {config['min_voxels']}"
+    )
+    return row
+
+
+def _image_name(image: Any, mask: Mask, config: ExtractionConfig) -> str:
     if image is None:
         return ""
-    check_same_geometry(image, mask)
+    check_same_geometry(image, mask, tolerance=config["geometry_tolerance"])
     return str(image) if isinstance(image, str | Path) else f"<{type(image).__name__}>"
 
 
@@ -243,8 +276,8 @@ def _lesion_results(mask: Any, keywords: LesionKeywords, function: str) -> Itera
         raise TypeError(f"{function}() got an unexpected keyword argument {unknown[0]!r}")
     started = time.perf_counter()
     config = load_config(keywords.get("config"))
-    mask = mask if isinstance(mask, Mask) else read_mask(mask)
-    image_name = _image_name(keywords.get("image"), mask)
+    source, mask = mask, mask if isinstance(mask, Mask) else read_mask(mask)
+    image_name = _image_name(keywords.get("image"), mask, config)
     case_id = keywords.get("case_id")
     if case_id is None:
         case_id = Path(mask.source).name if mask.source and not mask.source.startswith("<") else ""
@@ -253,8 +286,17 @@ def _lesion_results(mask: Any, keywords: LesionKeywords, function: str) -> Itera
     if labels is None:
         labels = config["labels"]
     columns = row_columns(config)
+    shared = mask_diagnostics(source, mask, config)
     for raw, surfaces in lesion_surfaces(mask, labels, config):
-        row = _lesion_row(raw, surfaces, config, case_id=case_id, image=image_name, started=started)
+        provenance = {**shared, **lesion_diagnostics(raw, mask)}
+        if provenance["diagnostics_lesion_voxels"] < config["min_voxels"]:
+            row = _skipped_row(raw, config, columns, case_id=case_id, image=image_name)
+        else:
+            row = _lesion_row(
+                raw, surfaces, config, case_id=case_id, image=image_name, started=started
+            )
+        row.update(provenance)
+        row["elapsed_s"] = round(time.perf_counter() - started, 6)
         if set(row) != set(columns):  # a bug, never a user error: the header is the contract
             raise RuntimeError(
                 f"row keys differ from row_columns: {sorted(set(row) ^ set(columns))}"

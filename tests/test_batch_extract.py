@@ -89,3 +89,23 @@ def test_phantoms_cohort_cases_csv_runs_unchanged(tmp_path):
     assert [row["class"] for row in rows] == [case["class"] for case in given]
     assert [row["voxels"] for row in rows] == [case["voxels"] for case in given]
     assert all(row["image"].endswith("_image.nii.gz") for row in rows)  # geometry was checked
+
+
+def test_skipped_lesions_count_as_done_on_resume(tmp_path):
+    import nibabel as nib
+    import numpy as np
+
+    labels = np.zeros((16, 16, 16), np.uint8)
+    labels[2:9, 2:9, 2:9] = 1
+    labels[13, 13, 12:14] = 2  # 2 voxels: under min_voxels
+    nib.save(nib.Nifti1Image(labels, np.eye(4)), str(tmp_path / "speck.nii.gz"))
+    (tmp_path / "cases.csv").write_text("Mask\nspeck.nii.gz\n")
+    cases = read_cases_csv(tmp_path / "cases.csv")
+    config = {"methods": ["triangular"], "min_voxels": 5}
+    output = tmp_path / "features.csv"
+    first = run_batch(cases, output, config=config, jobs=1, progress=False)
+    assert (first.ok, first.failed) == (1, 0)
+    assert [row["status"] for row in read_rows(output)] == ["ok", "skipped"]
+    assert read_rows(output)[1]["error"].startswith("LesionTooSmall: 2 voxel(s)")
+    again = run_batch(cases, output, config=config, jobs=1, progress=False)
+    assert (again.ok, again.failed, again.skipped) == (0, 0, 1)

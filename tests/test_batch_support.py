@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from lesioncurv.errors import LabelError
+from lesioncurv.rows import TIMING_COLUMNS
 
 # A worker process that imports this module dies while starting if this names a
 # file that exists; "once" in the file's name removes it first (so the next start works).
@@ -114,7 +115,8 @@ def read_rows(path: Path, *, drop_timing: bool = True) -> list[dict[str, str]]:
         rows = list(csv.DictReader(handle))
     if drop_timing:
         for row in rows:
-            row.pop("elapsed_s", None)
+            for name in TIMING_COLUMNS:
+                row.pop(name, None)
     return rows
 
 

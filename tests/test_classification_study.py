@@ -45,7 +45,7 @@ def test_feature_sets_pick_columns_by_name():
     sets = classify.feature_sets(columns, ["raw", "sdf", "taubin"])
     assert "taubin:curvature" not in sets  # absent surfaces are skipped
     assert sets["shape"] and all(c.startswith("shape_") for c in sets["shape"])
-    assert "shape_shape_n_undefined" not in sets["shape"]
+    assert "shape_n_undefined" not in sets["shape"]
     assert all(c.startswith("raw_triangular_") for c in sets["raw:triangular"])
     assert all(c.startswith("sdf_laplace_beltrami_") for c in sets["sdf:laplace_beltrami"])
     assert set(sets["raw:triangular_H_pct"]) == {

@@ -180,7 +180,7 @@ def test_empty_mesh_and_bad_radius_give_counted_nans():
     row = _row(empty, np.zeros(0), r_eq=float("nan"), euler_characteristic=0)
     assert list(row) == curvature_descriptor_names()
     assert row["n_vertices"] == 0 and row["vertex_area_total"] == 0
-    assert math.isnan(row["triangular_H_mean"]) and math.isnan(row["normalisation_radius"])
+    assert math.isnan(row["triangular_H_mean"])
     n_nan = sum(math.isnan(v) for k, v in row.items() if k != "n_nan_descriptors")
     assert row["n_nan_descriptors"] == n_nan > 0
     # Zero area everywhere: statistics NaN, integrals 0.

@@ -99,7 +99,7 @@ def test_ibsi_phantom_exact_mesh_numbers(ibsi_features):
     # Outer shell plus the wall of the one-voxel hole: two spheres, χ = 4.
     assert ibsi_features["euler_characteristic"] == 4
     assert ibsi_features["r_eq"] == pytest.approx((3 * 556.33333 / (4 * np.pi)) ** (1 / 3))
-    assert ibsi_features["shape_n_undefined"] == 0
+    assert ibsi_features["n_undefined"] == 0
 
 
 def test_population_covariance_matches_pyradiomics():
@@ -143,8 +143,8 @@ def test_inverted_mesh_has_negative_volume_and_undefined_radius():
         sphere.vertices, inverted, voxel_centres=sphere.vertices, voxel_volume=1.0
     )
     assert np.isnan(features["r_eq"])
-    assert features["shape_n_undefined"] == sum(np.isnan(v) for v in features.values())
-    assert features["shape_n_undefined"] > 0
+    assert features["n_undefined"] == sum(np.isnan(v) for v in features.values())
+    assert features["n_undefined"] > 0
 
 
 def test_euler_characteristic_of_torus_and_box():
@@ -217,7 +217,7 @@ def test_degenerate_inputs_give_counted_nans_not_crashes():
     )
     assert list(empty) == shape_feature_names()
     assert empty["mesh_volume"] == 0.0 and empty["surface_area"] == 0.0
-    assert empty["shape_n_undefined"] == sum(np.isnan(v) for v in empty.values()) > 0
+    assert empty["n_undefined"] == sum(np.isnan(v) for v in empty.values()) > 0
     # A single voxel: a closed cube, but its axis lengths are undefined (one centre).
     cube = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
     one = shape_features(
@@ -225,7 +225,7 @@ def test_degenerate_inputs_give_counted_nans_not_crashes():
     )
     assert one["mesh_volume"] == pytest.approx(1.0)
     assert np.isnan(one["major_axis_length"]) and np.isnan(one["elongation"])
-    assert one["shape_n_undefined"] == sum(np.isnan(v) for v in one.values())
+    assert one["n_undefined"] == sum(np.isnan(v) for v in one.values())
 
 
 def test_malformed_meshes_raise_mesh_error():

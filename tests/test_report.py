@@ -18,7 +18,7 @@ from lesioncurv.errors import ConfigError
 from lesioncurv.report import write_report
 from lesioncurv.report.lesion import lesion_figure, lesion_report_data
 from lesioncurv.report.render import cluster_decimate
-from lesioncurv.rows import extract
+from lesioncurv.rows import TIMING_COLUMNS, extract
 from phantoms import meshes
 
 DATA = Path(__file__).parent / "data"
@@ -94,7 +94,7 @@ def test_lesion_report_shows_the_rows_own_surface_and_fields(monkeypatch) -> Non
     # raw and the default mode meshed once each; one field set per lesion: nothing redone
     assert calls == {"surface_from_mask": 2, "curvatures": 2}
     rows = extract(PHANTOM.parent / "two_lesions.nii.gz")
-    drop = {"elapsed_s"}
+    drop = set(TIMING_COLUMNS)
     assert [{k: v for k, v in r.items() if k not in drop} for r in data.rows] == [
         {k: v for k, v in r.items() if k not in drop} for r in rows
     ]

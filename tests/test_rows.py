@@ -17,7 +17,13 @@ import pytest
 from lesioncurv.curvature import curvatures
 from lesioncurv.errors import LabelError, MaskFileError, MaskGeometryError
 from lesioncurv.read import Mask, read_mask
-from lesioncurv.rows import IDENTITY_COLUMNS, describe_lesions, extract, row_columns
+from lesioncurv.rows import (
+    IDENTITY_COLUMNS,
+    TIMING_COLUMNS,
+    describe_lesions,
+    extract,
+    row_columns,
+)
 
 DATA = Path(__file__).parent / "data"
 IBSI_MASK = DATA / "ibsi" / "mask.nii.gz"
@@ -127,7 +133,7 @@ def test_relabelling_changes_nothing_but_the_label():
     a = extract(mask, config=FAST)[0]
     b = extract(relabelled, config=FAST)[0]
     assert b["label"] == 7
-    varying = {"label", "source", "case_id", "elapsed_s"}
+    varying = {"label", "source", "case_id", "diagnostics_mask_sha256", *TIMING_COLUMNS}
     for column in a:
         if column not in varying:
             same = a[column] == b[column]
@@ -226,7 +232,7 @@ TWO_SURFACES = {
 
 
 def _without_timing(row):
-    return {column: value for column, value in row.items() if column != "elapsed_s"}
+    return {column: value for column, value in row.items() if column not in TIMING_COLUMNS}
 
 
 def test_describe_lesions_holds_the_surfaces_and_fields_of_extracts_rows():
@@ -283,3 +289,94 @@ def test_a_surface_mode_that_loses_a_lesion_gives_none_and_nan_columns(monkeypat
     assert lost.surface is None and lost.fields == {}
     assert math.isnan(small.row["smooth_n_faces"]) and small.row["fine_n_faces"] > 0
     assert "smooth: the surface mode gave no surface" in small.row["warnings"]
+
+
+# --- provenance, min_voxels, geometry tolerance (issue #15) ------------------------------
+
+
+def test_every_row_carries_its_provenance(tmp_path):
+    import hashlib
+    import json
+    from importlib import metadata
+
+    from lesioncurv.config import load_config
+    from lesioncurv.diagnostics import DIAGNOSTIC_COLUMNS, config_sha256
+
+    row = extract(IBSI_MASK, config=FAST)[0]
+    assert {c.name for c in DIAGNOSTIC_COLUMNS} <= set(row)
+    assert row["diagnostics_versions_numpy"] == np.__version__
+    assert row["diagnostics_versions_scikit_image"] == metadata.version("scikit-image")
+    assert row["diagnostics_mask_sha256"] == hashlib.sha256(IBSI_MASK.read_bytes()).hexdigest()
+    assert row["diagnostics_config_sha256"] == config_sha256(load_config(FAST))
+    assert row["diagnostics_config_sha256"] != config_sha256(load_config(None))
+    surfaces = json.loads(row["diagnostics_surface_options"])
+    assert surfaces[0]["mode"] == "sdf_gauss_detail" and "sigma_mm" in surfaces[0]["options"]
+    mask = read_mask(IBSI_MASK)
+    assert [row[f"diagnostics_mask_size_{a}"] for a in "ijk"] == list(mask.shape)
+    assert row["diagnostics_lesion_voxels"] == int(np.count_nonzero(mask.labels))
+    index = np.argwhere(mask.labels > 0)
+    low, high = index.min(axis=0), index.max(axis=0)
+    assert [row[f"diagnostics_bbox_index_min_{a}"] for a in "ijk"] == low.tolist()
+    assert [row[f"diagnostics_bbox_index_max_{a}"] for a in "ijk"] == high.tolist()
+    world = mask.index_to_world(index)
+    np.testing.assert_allclose(
+        [row[f"diagnostics_bbox_world_min_{a}"] for a in "xyz"], world.min(axis=0), atol=1e-9
+    )
+    np.testing.assert_allclose(
+        [row[f"diagnostics_bbox_world_max_{a}"] for a in "xyz"], world.max(axis=0), atol=1e-9
+    )
+    stamp = row["diagnostics_datetime_utc"]
+    assert stamp.endswith("Z") and len(stamp) == len("2026-01-01T00:00:00Z")
+    # in memory: the digest is of the labels and affine, and follows them
+    in_memory = extract(mask, config=FAST)[0]["diagnostics_mask_sha256"]
+    shifted = Mask(mask.labels, mask.affine + _shift(1.0))
+    assert extract(shifted, config=FAST)[0]["diagnostics_mask_sha256"] != in_memory
+
+
+def _shift(mm: float) -> np.ndarray:
+    offset = np.zeros((4, 4))
+    offset[0, 3] = mm
+    return offset
+
+
+def test_bounding_box_of_an_oblique_mirrored_grid():
+    labels = np.zeros((12, 10, 8), np.uint8)
+    labels[3:7, 2:5, 4:6] = 1
+    affine = np.array([[0, -0.8, 0, 5.0], [1.2, 0, 0, -3.0], [0, 0, -2.5, 40.0], [0, 0, 0, 1]])
+    row = extract(read_mask(labels, affine=affine), config=FAST)[0]
+    assert [row[f"diagnostics_bbox_index_min_{a}"] for a in "ijk"] == [3, 2, 4]
+    assert [row[f"diagnostics_bbox_index_max_{a}"] for a in "ijk"] == [6, 4, 5]
+    assert row["diagnostics_lesion_voxels"] == 4 * 3 * 2
+
+
+def test_lesions_under_min_voxels_give_skipped_rows_saying_why():
+    labels = np.zeros((20, 20, 20), np.uint8)
+    labels[2:12, 2:12, 2:12] = 1
+    labels[16:18, 16:18, 16] = 2  # a 4-voxel speck
+    mask = read_mask(labels, spacing=(1, 1, 1))
+    rows = {row["label"]: row for row in extract(mask, config={**FAST, "min_voxels": 10})}
+    assert rows[1]["status"] == "ok"
+    speck = rows[2]
+    assert speck["status"] == "skipped"
+    assert speck["error"] == "LesionTooSmall: 4 voxel(s), fewer than min_voxels = 10"
+    assert speck["diagnostics_lesion_voxels"] == 4 and speck["label"] == 2
+    assert math.isnan(speck["shape_mesh_volume"]) and math.isnan(speck["shape_sphericity"])
+    assert list(speck) == list(rows[1])
+    default = {row["label"]: row["status"] for row in extract(mask, config=FAST)}
+    assert default == {1: "ok", 2: "ok"}  # min_voxels defaults to 1: nothing is skipped
+
+
+def test_geometry_tolerance_is_a_configuration_key(tmp_path):
+    import SimpleITK as sitk
+
+    mask = read_mask(IBSI_MASK)
+    image = sitk.GetImageFromArray(np.zeros(mask.shape[::-1], np.float32))
+    spacing = mask.spacing * np.array([1.0004, 1.0, 1.0])
+    image.SetSpacing(spacing.tolist())
+    image.SetOrigin(mask.affine[:3, 3].tolist())
+    image.SetDirection((mask.affine[:3, :3] / mask.spacing).ravel().tolist())
+    path = tmp_path / "image.nrrd"
+    sitk.WriteImage(image, str(path))
+    with pytest.raises(MaskGeometryError, match="spacing .* apart.*geometry_tolerance"):
+        extract(mask, image=path, config=FAST)
+    assert extract(mask, image=path, config={**FAST, "geometry_tolerance": 0.5})[0]["image"]

@@ -52,6 +52,8 @@ __all__ = [
 #: Columns every row must have, whatever the case function (the subset of
 #: lesioncurv.rows.REQUIRED_COLUMNS an error row fills in).
 REQUIRED_COLUMNS: tuple[str, ...] = ("case_id", "status", "error", "source", "label", "component")
+#: Row statuses of a finished lesion (a skipped one, under min_voxels, is not run again).
+DONE_STATUSES = frozenset({"ok", "skipped"})
 _SIDECAR_SUFFIX = ".batch.json"
 _SIDECAR_FORMAT = 1
 #: errno values that mean "the disk (or quota) is full".
@@ -387,7 +389,7 @@ class ResultsFile:
                     f"{self.path}, line {number}: {len(cells)} cells where the header has "
                     f"{len(self.header)}; the file was changed by something other than lesioncurv"
                 )
-            case_id, ok = cells[self._case_index], cells[self._status_index] == "ok"
+            case_id, ok = cells[self._case_index], cells[self._status_index] in DONE_STATUSES
             if blocks and blocks[-1].case_id == case_id:
                 blocks[-1].lines.append(line)
                 blocks[-1].ok = blocks[-1].ok and ok
@@ -414,7 +416,7 @@ class ResultsFile:
     def render_block(self, case_id: str, rows: Sequence[Mapping[str, Any]]) -> Block:
         """Return the lines of one case's rows (missing columns are empty cells)."""
         lines = [_render_line(format_cell(row.get(name)) for name in self.header) for row in rows]
-        ok = all(row.get("status") == "ok" for row in rows)
+        ok = all(row.get("status") in DONE_STATUSES for row in rows)
         return Block(case_id, lines, ok)
 
     def append(self, block: Block) -> None:

@@ -11,9 +11,9 @@ code that computes their values, so names and values cannot disagree.
 
 Column scheme (``{p}`` the prefix, ``{m}`` a method, ``{q}`` a quantity):
 
-- ``{p}n_vertices``, ``{p}vertex_area_total`` (mm²), ``{p}normalisation_radius``
-  (the R_eq used, mm), ``{p}gauss_bonnet_2pi_chi`` (2πχ, beside every
-  ``{m}_G_integral``);
+- ``{p}n_vertices``, ``{p}vertex_area_total`` (mm², the surface's area),
+  ``{p}gauss_bonnet_2pi_chi`` (2πχ, beside every ``{m}_G_integral``); the R_eq
+  used for the ``norm`` columns is the caller's ``r_eq`` (a row's ``shape_r_eq``);
 - per method and quantity: ``{p}{m}_{q}_{mean,sd,skewness,kurtosis,p05,…}``,
   the size-normalised ``{p}{m}_{q}_norm_{mean,sd,p05,…}`` (×R_eq, ×R_eq² for
   G; skewness and kurtosis are scale-free so they have no ``norm`` twin; the
@@ -27,7 +27,8 @@ Column scheme (``{p}`` the prefix, ``{m}`` a method, ``{q}`` a quantity):
   ``{m}_class_{elliptic,hyperbolic,flat}_fraction`` (sign of G);
 - per method and configured quantity: spectra
   ``{m}_{q}_spectrum_abs_{under,000,…,over}`` and ``…_spectrum_norm_…``
-  (for the shape index ``{m}_shape_index_spectrum_…``);
+  (for the shape index ``{m}_shape_index_spectrum_…``, without ``under`` and
+  ``over`` when its bins span its whole range [−1, 1]: they could only be 0);
 - ``{p}principal_direction_slice_mean_abs_cos``,
   ``{p}principal_direction_slice_aligned_fraction``,
   ``{p}principal_direction_n_invalid``;
@@ -52,7 +53,7 @@ Non-finite per-vertex values are excluded and counted in
 ``{m}_{q}_n_nonfinite`` (see :mod:`lesioncurv.descriptors.statistics`); an
 empty mesh or zero total area gives NaN statistics with ``n_vertices`` or
 ``vertex_area_total`` showing why; ``norm`` columns are NaN exactly when
-``normalisation_radius`` is not a positive finite number. A NaN is thus
+``r_eq`` (``shape_r_eq``) is not a positive finite number. A NaN is thus
 always explained by a count beside it, and ``n_nan_descriptors`` totals them.
 Arrays of the wrong shape raise :class:`lesioncurv.errors.MeshError`; a
 configuration naming an unknown method or quantity, or fields missing for a
@@ -126,12 +127,17 @@ __all__ = [
 
 
 class Quantity(NamedTuple):
-    """A per-vertex curvature quantity: unit, power of R_eq that normalises it, meaning."""
+    """A per-vertex curvature quantity: unit, power of R_eq that normalises it, meaning.
+
+    ``bounds`` is the range every value lies in when the quantity is bounded
+    (the shape index: [−1, 1]); a spectrum spanning it has no under/overflow.
+    """
 
     name: str
     unit: str
     size_power: int
     meaning: str
+    bounds: tuple[float, float] | None = None
 
 
 #: Every quantity a method can report, in column order.
@@ -143,7 +149,13 @@ QUANTITIES: dict[str, Quantity] = {
         Quantity("kappa_G", "1/mm", 1, "sign(G)·sqrt(|G|), Gaussian curvature on a 1/mm scale"),
         Quantity("k1", "1/mm", 1, "larger principal curvature"),
         Quantity("k2", "1/mm", 1, "smaller principal curvature"),
-        Quantity("shape_index", "1", 0, "Koenderink's shape index (2/π)·atan((k1+k2)/(k1−k2))"),
+        Quantity(
+            "shape_index",
+            "1",
+            0,
+            "Koenderink's shape index (2/π)·atan((k1+k2)/(k1−k2))",
+            bounds=(-1.0, 1.0),
+        ),
         Quantity("curvedness", "1/mm", 1, "Koenderink's curvedness sqrt((k1²+k2²)/2)"),
     )
 }
@@ -316,7 +328,9 @@ def _method_quantities(
                     paired = _snap_to_zero(_field(fields, method.paired_G, n, method.name), r_eq, 2)
                 k1, k2 = principal_curvatures(values["H"], paired)
             values["k1"], values["k2"] = k1, k2
-            values["shape_index"] = shape_index(k1, k2)
+            # Ordered so the index stays in [−1, 1] whatever the caller's fields (the
+            # engine's k1 ≥ k2 already): the shape-index spectrum needs no under/overflow.
+            values["shape_index"] = shape_index(np.maximum(k1, k2), np.minimum(k1, k2))
             values["curvedness"] = curvedness(k1, k2)
     return values
 
@@ -586,8 +600,11 @@ def _spectrum(
     else:
         axis_text = quantity.name
     mass = None if lesion is None else _spectrum_mass(lesion, quantity, axis, edges)
-    labelled = zip(bin_labels(edges), bin_intervals(edges), strict=True)
-    for i, (label, interval) in enumerate(labelled):
+    labelled = list(enumerate(zip(bin_labels(edges), bin_intervals(edges), strict=True)))
+    bounds = quantity.bounds if axis != "norm_" else None
+    if bounds is not None and edges[0] <= bounds[0] and edges[-1] >= bounds[1]:
+        labelled = labelled[1:-1]  # no value can fall under or over the bins: always 0
+    for i, (label, interval) in labelled:
         yield (
             Column(
                 f"{stem}{axis}{label}",
@@ -617,14 +634,6 @@ def _header(o: _Plan, lesion: _Lesion | None) -> Iterator[_Entry]:
     yield (
         Column(f"{p}vertex_area_total", "mm²", "sum of the per-vertex areas (the weights)"),
         None if lesion is None else float(np.sum(lesion.area[np.isfinite(lesion.area)])),
-    )
-    yield (
-        Column(
-            f"{p}normalisation_radius",
-            "mm",
-            "R_eq used for the size-normalised (norm) columns; NaN/≤0 makes them NaN",
-        ),
-        None if lesion is None else lesion.r_eq,
     )
     yield (
         Column(

@@ -28,7 +28,8 @@ Bad values
 Malformed arrays (wrong shapes, face indices out of range, non-finite
 coordinates) raise :class:`lesioncurv.errors.MeshError`. A well-formed but
 degenerate input (empty mesh, a flat or single-voxel lesion) never raises:
-the undefined features are NaN and ``shape_n_undefined`` counts them.
+the undefined features are NaN and ``n_undefined`` (``shape_n_undefined`` in a row)
+counts them.
 """
 
 from __future__ import annotations
@@ -316,7 +317,7 @@ _FORMULAS: tuple[tuple[Column, Callable[[_Measures], float]], ...] = (
         lambda m: float((3.0 * m.volume / (4.0 * np.pi)) ** (1.0 / 3.0)) if m.positive else np.nan,
     ),
 )
-_N_UNDEFINED = Column("shape_n_undefined", "1", "number of NaN shape features in this row")
+_N_UNDEFINED = Column("n_undefined", "1", "number of NaN shape features in this row")
 
 #: Every shape column, in output order.
 SHAPE_FEATURES: tuple[Column, ...] = (*(column for column, _ in _FORMULAS), _N_UNDEFINED)

@@ -20,7 +20,6 @@ import numpy as np
 from lesioncurv.config import load_config
 from lesioncurv.curvature import kappa_gaussian, shape_index
 from lesioncurv.errors import LabelError
-from lesioncurv.read import Mask, read_mask
 from lesioncurv.report.render import VIEWS, draw_mesh
 from lesioncurv.rows import describe_lesions
 from lesioncurv.surface import Surface
@@ -95,12 +94,13 @@ def lesion_report_data(
     LesioncurvError
         Unreadable mask, absent label, or no surface for any lesion.
     """
-    mask = mask if isinstance(mask, Mask) else read_mask(mask)
+    # The input as given, so the rows are extract's own (a file's digest, not an array's).
     lesions = describe_lesions(mask, label=label, config=config)
     drawable = [lesion for lesion in lesions if lesion.surfaces[0].surface is not None]
     if not drawable:
         mode = load_config(config)["surfaces"][0]["mode"]
-        raise LabelError(f"{mask.source}: surface mode {mode!r} gave no surface for any lesion")
+        source = lesions[0].raw.source if lesions else str(mask)
+        raise LabelError(f"{source}: surface mode {mode!r} gave no surface for any lesion")
     lesion = max(drawable, key=lambda drawn: float(drawn.row["shape_mesh_volume"]))
     drawn = lesion.surfaces[0]
     assert drawn.surface is not None  # drawable
