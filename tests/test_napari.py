@@ -41,6 +41,7 @@ from lesioncurv.batch.csvio import format_cell  # noqa: E402
 from lesioncurv.napari._reader import get_reader, read_layers  # noqa: E402
 from lesioncurv.napari._widget import LesionCurvatureWidget  # noqa: E402
 from lesioncurv.napari._writer import write_surface  # noqa: E402
+from lesioncurv.rows import TIMING_COLUMNS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SPICULATED = ROOT / "phantoms" / "data" / "spiculated_aniso.nii.gz"
@@ -156,13 +157,16 @@ def test_widget_shows_the_surface_of_surface_from_mask_with_its_curvatures(
     lo, hi = surface_layer.contrast_limits
     assert lo == -hi and hi > 0
 
-    # The table holds the row's own cells, and the row is extract's.
-    [row] = lesioncurv.extract(SPICULATED)
+    # The table holds the row's own cells, and the row is extract's of the mask read (the
+    # widget describes the layer's labels in memory, so the mask digest is of the array).
+    [row] = lesioncurv.extract(lesioncurv.read_mask(SPICULATED))
     assert widget.computed is not None
     shown_row = widget.computed.results[0].row
     assert list(shown_row) == list(row)
     assert all(
-        format_cell(shown_row[key]) == format_cell(row[key]) for key in row if key != "elapsed_s"
+        format_cell(shown_row[key]) == format_cell(row[key])
+        for key in row
+        if key not in TIMING_COLUMNS
     )
     cells = widget.table_cells()
     assert cells["R_eq (mm)"] == [row["shape_r_eq"]]
@@ -197,7 +201,9 @@ def test_widget_describes_all_labels_and_saves_a_mesh_per_lesion(
     widget = _open_with_widget(
         viewer, TWO_LESIONS, label=None, surface="raw", method="vertex", quantity="G"
     )
-    _compute(qtbot, widget)
+    widget._run_button.native.click()  # as a person would: the button starts the worker
+    qtbot.waitUntil(lambda: widget.computed is not None, timeout=WORKER_TIMEOUT_MS)
+    qtbot.waitUntil(lambda: widget._run_button.enabled, timeout=WORKER_TIMEOUT_MS)
     surfaces = [layer for layer in viewer.layers if isinstance(layer, napari.layers.Surface)]
     assert len(surfaces) == 2
     assert surfaces[0].contrast_limits == surfaces[1].contrast_limits  # one shared range
@@ -205,6 +211,19 @@ def test_widget_describes_all_labels_and_saves_a_mesh_per_lesion(
     assert widget.table_cells()["volume (mm³)"] == [row["shape_mesh_volume"] for row in rows]
     written = widget.save_mesh(tmp_path / "lesions.vtk")
     assert [path.name for path in written] == ["lesions_label1.vtk", "lesions_label2.vtk"]
+
+
+def test_widget_reports_a_failed_computation(make_napari_viewer: Any, qtbot: Any) -> None:
+    viewer = make_napari_viewer()
+    empty = viewer.add_labels(np.zeros((5, 6, 7), dtype=np.uint8), name="empty")
+    widget = LesionCurvatureWidget(viewer)
+    widget.choose(layer=empty)
+    widget._run_button.native.click()
+    qtbot.waitUntil(lambda: widget._run_button.enabled, timeout=WORKER_TIMEOUT_MS)
+    assert widget._status_label.value.startswith("failed: <napari layer empty>: ")
+    assert "no nonzero label" in widget._status_label.value and widget.computed is None
+    with pytest.raises(lesioncurv.LabelError, match="nothing computed yet"):
+        widget.save_row("row.csv")
 
 
 def test_writer_saves_a_surface_layer_through_napari(

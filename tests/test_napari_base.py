@@ -23,6 +23,7 @@ from lesioncurv.batch.csvio import format_cell
 from lesioncurv.curvature.derived import curvedness, principal_curvatures, shape_index
 from lesioncurv.errors import ConfigError, LabelError
 from lesioncurv.napari import _layers
+from lesioncurv.rows import TIMING_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 PHANTOMS = ROOT / "phantoms" / "data"
@@ -80,13 +81,13 @@ def test_committed_screenshot_is_a_real_picture_of_the_right_size() -> None:
 
 
 def same_cells(row: dict, other: dict) -> bool:
-    """Return whether two rows hold the same cells (NaN equals NaN; elapsed_s ignored)."""
+    """Return whether two rows hold the same cells (NaN equals NaN; timing columns ignored)."""
 
     def same(a: object, b: object) -> bool:
         both_nan = isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b)
         return both_nan or a == b
 
-    keys = [key for key in row if key != "elapsed_s"]
+    keys = [key for key in row if key not in TIMING_COLUMNS]
     return list(row) == list(other) and all(same(row[key], other[key]) for key in keys)
 
 

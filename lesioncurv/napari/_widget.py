@@ -242,7 +242,8 @@ class LesionCurvatureWidget(Container):
             self._show(_run_here(work, self._on_progress), choice)
             return None
         self._run_button.enabled = False
-        worker = thread_worker(_drive, start_thread=False)(work)
+        # _on_error shows every failure (with the file it names); napari would re-raise it too.
+        worker = thread_worker(_drive, start_thread=False, ignore_errors=True)(work)
         worker.yielded.connect(self._on_progress)
         worker.returned.connect(partial(self._show, choice=choice))
         worker.errored.connect(self._on_error)
