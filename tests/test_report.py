@@ -74,6 +74,14 @@ def test_lesion_html_embeds_the_png_and_the_values(tmp_path: Path) -> None:
     (tmp_path / "embedded.png").write_bytes(png)
     _assert_real_picture(tmp_path / "embedded.png", min_height=1000, min_width=1200)
     assert "shape_sphericity" in page and f"{SURFACE}_triangular_H_norm_p95" in page
+    # what made it, outside the picture: versions, digests, the configuration itself
+    provenance = page[page.index("<h2>Provenance</h2>") :]
+    assert "<td>lesioncurv</td>" in provenance and "<td>numpy</td>" in provenance
+    assert re.search(r"<td>configuration sha256</td><td>[0-9a-f]{64}</td>", provenance)
+    assert re.search(r"<td>mask sha256</td><td>[0-9a-f]{64}</td>", provenance)
+    assert "<h2>Configuration (lesioncurv config)</h2>\n<pre># lesioncurv" in page
+    headers = re.findall(r"<thead><tr>(.*?)</tr></thead>", page)
+    assert headers and all("<th></th>" not in header for header in headers)
 
 
 def test_several_lesions_draw_the_largest_and_list_all(tmp_path: Path) -> None:
@@ -159,6 +167,65 @@ def test_cli_cohort_columns_and_html(features_csv: Path, tmp_path: Path) -> None
     assert main(["report", str(features_csv), "-o", str(output), "--columns", *columns]) == 0
     page = output.read_text(encoding="utf-8")
     assert "<img" in page and "malignant" in page and columns[1] in page
+
+
+def test_cohort_title_fits_one_panel_and_names_the_rows_provenance(
+    features_csv: Path, tmp_path: Path
+) -> None:
+    from lesioncurv.report.cohort import cohort_figure, read_cohort
+
+    long_name = tmp_path / ("a_long_study_name_" * 4 + "features.csv")
+    long_name.write_bytes(features_csv.read_bytes())
+    figure = cohort_figure(read_cohort(long_name, columns=["shape_sphericity"]))
+    title = figure._suptitle.get_text()
+    assert long_name.name in title.splitlines()[1]  # on one line, not cut
+    assert max(len(line) for line in title.splitlines()) <= figure.get_figwidth() * 10
+    page = write_report(long_name, tmp_path / "c.html", columns=["shape_sphericity"])
+    text = page.read_text(encoding="utf-8")
+    assert "<td>rows made by lesioncurv</td><td>0." in text
+    assert re.search(r"<td>configuration sha256 of the rows</td><td>[0-9a-f]{64}</td>", text)
+
+
+def test_unwritable_report_is_an_output_error(features_csv: Path, tmp_path: Path) -> None:
+    from lesioncurv.errors import OutputError
+
+    (tmp_path / "taken").write_text("a file where a folder should be")
+    with pytest.raises(OutputError, match=r"taken/x\.png: cannot write the report"):
+        write_report(features_csv, tmp_path / "taken" / "x.png", columns=["shape_sphericity"])
+    (tmp_path / "folder.png").mkdir()
+    with pytest.raises(OutputError, match=r"folder\.png: cannot write the report"):
+        write_report(features_csv, tmp_path / "folder.png", columns=["shape_sphericity"])
+
+
+def test_3d_axes_have_three_ticks_inside_the_box() -> None:
+    from matplotlib.figure import Figure
+
+    from lesioncurv.report.render import draw_mesh
+
+    vertices = np.array([[0, 0, 0], [10, 0, 0], [0, 7, 0], [0, 0, 3.0]])
+    faces = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    ax = Figure().add_subplot(projection="3d")
+    from matplotlib import colormaps
+    from matplotlib.colors import Normalize
+
+    draw_mesh(
+        ax,
+        vertices,
+        faces,
+        np.zeros(4),
+        cmap=colormaps["RdBu_r"],
+        norm=Normalize(-1, 1),
+        elevation=25.0,
+        azimuth=-60.0,
+    )
+    for axis, limits in (
+        (ax.xaxis, ax.get_xlim()),
+        (ax.yaxis, ax.get_ylim()),
+        (ax.zaxis, ax.get_zlim()),
+    ):
+        ticks = axis.get_ticklocs()
+        assert len(ticks) == 3
+        assert limits[0] < ticks[0] and ticks[-1] < limits[1]  # none at a corner
 
 
 def test_cohort_unknown_column_is_a_config_error(features_csv: Path, tmp_path: Path) -> None:

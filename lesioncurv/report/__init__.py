@@ -17,7 +17,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from lesioncurv.errors import ConfigError
+from lesioncurv.errors import ConfigError, output_error
 
 __all__ = ["OUTPUT_SUFFIXES", "write_report"]
 
@@ -38,10 +38,15 @@ def _is_csv(source: Any) -> bool:
     return isinstance(source, str | Path) and Path(source).suffix.lower() == ".csv"
 
 
+_Table = tuple[str, list[str], list[list[Any]]]
+_Page = tuple[Any, str, list[_Table], list[tuple[str, str]]]
+
+
 def _lesion_page(
     input: Any, *, label: int | None, config: Mapping[str, Any] | str | Path | None
-) -> tuple[Any, str, list[tuple[str, list[str], list[list[Any]]]]]:
-    from lesioncurv.report.lesion import key_values, lesion_figure, lesion_report_data
+) -> _Page:
+    from lesioncurv.config import config_to_yaml, load_config
+    from lesioncurv.report.lesion import key_values, lesion_figure, lesion_report_data, provenance
 
     data = lesion_report_data(input, label=label, config=config)
     figure = lesion_figure(data, config=config)
@@ -51,9 +56,7 @@ def _lesion_page(
         [description, column, value]
         for description, column, value in key_values(row, surface_name=data.surface_name)
     ]
-    tables: list[tuple[str, list[str], list[list[Any]]]] = [
-        ("Key descriptors", ["descriptor", "CSV column", "value"], keys)
-    ]
+    tables: list[_Table] = [("Key descriptors", ["descriptor", "CSV column", "value"], keys)]
     s = data.surface_name
     lesions = [
         [
@@ -69,16 +72,36 @@ def _lesion_page(
     tables.append(
         (
             "Lesions in the mask",
-            ["label", "component", "volume (mm³)", "sphericity", "triangular H·R_eq p50", ""],
+            ["label", "component", "volume (mm³)", "sphericity", "triangular H·R_eq p50", "drawn"],
             lesions,
         )
     )
-    return figure, title, tables
+    tables.append(
+        ("Provenance", ["item", "value"], [[item, value] for item, value in provenance(row)])
+    )
+    texts = [("Configuration (lesioncurv config)", config_to_yaml(load_config(config)))]
+    return figure, title, tables, texts
 
 
-def _cohort_page(
-    input: str | Path, *, columns: Sequence[str] | None
-) -> tuple[Any, str, list[tuple[str, list[str], list[list[Any]]]]]:
+def _csv_provenance(path: str | Path) -> list[list[Any]]:
+    """Return ``[item, value]`` rows: this lesioncurv, and what made the CSV's rows."""
+    import csv
+
+    from lesioncurv._version import __version__
+
+    with Path(path).open(newline="", encoding="utf-8") as handle:
+        records = list(csv.DictReader(handle))
+    found = [["report written by lesioncurv", __version__]]
+    for item, column in (
+        ("rows made by lesioncurv", "lesioncurv_version"),
+        ("configuration sha256 of the rows", "diagnostics_config_sha256"),
+    ):
+        values = sorted({r.get(column) or "" for r in records} - {""})
+        found.append([item, ", ".join(values) if values else f"(no {column} column)"])
+    return found
+
+
+def _cohort_page(input: str | Path, *, columns: Sequence[str] | None) -> _Page:
     from lesioncurv.report.cohort import cohort_figure, cohort_summary, read_cohort
 
     data = read_cohort(input, columns=columns)
@@ -95,7 +118,11 @@ def _cohort_page(
         for s in cohort_summary(data)
     ]
     title = f"lesioncurv cohort report: {Path(input).name}"
-    return figure, title, [("Summary", ["column", "class", "n", "median", "q25", "q75"], summary)]
+    tables: list[_Table] = [
+        ("Summary", ["column", "class", "n", "median", "q25", "q75"], summary),
+        ("Provenance", ["item", "value"], _csv_provenance(input)),
+    ]
+    return figure, title, tables, []
 
 
 def write_report(
@@ -123,7 +150,9 @@ def write_report(
     output : str or Path
         ``.png``, ``.svg`` or ``.pdf`` for the picture; ``.html``/``.htm`` for a
         self-contained page (PNG embedded as base64, plus tables of the
-        values). Missing parent folders are created.
+        values and of the provenance: versions, digests, time; a lesion page
+        also holds its configuration as ``lesioncurv config`` YAML). Missing
+        parent folders are created.
     label : int, optional
         Lesion label (mask input). With several lesions the largest is drawn.
     config : mapping, path or None
@@ -141,6 +170,9 @@ def write_report(
         Unknown output suffix, unreadable CSV or absent column.
     LesioncurvError
         Unreadable mask, absent label (as in :func:`lesioncurv.rows.extract`).
+    OutputError
+        The output cannot be written (a file where a folder should be, no
+        permission, a full disk).
     """
     output = Path(output)
     suffix = output.suffix.lower()
@@ -150,16 +182,20 @@ def write_report(
     from lesioncurv.report.html import figure_png_bytes, html_page
 
     if _is_csv(input):
-        figure, title, tables = _cohort_page(input, columns=columns)
+        figure, title, tables, texts = _cohort_page(input, columns=columns)
     else:
-        figure, title, tables = _lesion_page(input, label=label, config=config)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    if suffix in (".html", ".htm"):
-        page = html_page(title=title, png=figure_png_bytes(figure, dpi=dpi), tables=tables)
-        output.write_text(page, encoding="utf-8")
-    else:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        figure, title, tables, texts = _lesion_page(input, label=label, config=config)
+    try:
+        output.parent.mkdir(parents=True, exist_ok=True)
+        if suffix in (".html", ".htm"):
+            png = figure_png_bytes(figure, dpi=dpi)
+            page = html_page(title=title, png=png, tables=tables, texts=texts)
+            output.write_text(page, encoding="utf-8")
+        else:
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-        FigureCanvasAgg(figure)
-        figure.savefig(output, dpi=dpi)
+            FigureCanvasAgg(figure)
+            figure.savefig(output, dpi=dpi)
+    except OSError as error:
+        raise output_error(output, "report", error) from error
     return output

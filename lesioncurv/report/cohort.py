@@ -8,6 +8,7 @@ the cases on top (jittered strip), so classes can be compared at a glance.
 from __future__ import annotations
 
 import csv
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -164,7 +165,9 @@ def cohort_figure(data: CohortData, *, seed: int = 0) -> Any:
     n = len(data.columns)
     n_cols = min(3, n)
     n_rows = int(np.ceil(n / n_cols))
-    fig = Figure(figsize=(4.6 * n_cols, 3.6 * n_rows + 0.6), dpi=100, layout="constrained")
+    # Wide enough for the file name on one title line (about 10 characters per inch).
+    width = max(4.6 * n_cols, 0.1 * len(Path(data.source).name) + 1.0)
+    fig = Figure(figsize=(width, 3.6 * n_rows + 0.6), dpi=100, layout="constrained")
     axes = fig.subplots(n_rows, n_cols, squeeze=False)
     palette = colormaps["tab10"]
     rng = np.random.default_rng(seed)
@@ -195,8 +198,12 @@ def cohort_figure(data: CohortData, *, seed: int = 0) -> Any:
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
     failed = f", {data.n_failed} failed rows left out" if data.n_failed else ""
-    fig.suptitle(
-        f"lesioncurv cohort report — {Path(data.source).name}: {data.groups.size} lesions{failed}",
-        fontsize=12,
+    title = (
+        f"lesioncurv cohort report — {Path(data.source).name}: {data.groups.size} lesions{failed}"
     )
+    # Wrapped to the figure's width (about 10 characters of 12 pt per inch): one
+    # narrow panel would otherwise clip a long title on both sides.
+    width = int(fig.get_figwidth() * 10)
+    lines = textwrap.wrap(title, width=max(width, 24), break_long_words=False)
+    fig.suptitle("\n".join(lines), fontsize=12)
     return fig

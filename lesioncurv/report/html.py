@@ -35,16 +35,27 @@ def html_page(
     title: str,
     png: bytes,
     tables: Sequence[tuple[str, Sequence[str], Sequence[Sequence[Any]]]],
+    texts: Sequence[tuple[str, str]] = (),
 ) -> str:
-    """Return an HTML document with the PNG inline and one ``(caption, header, rows)`` table each.
+    """Return an HTML document with the PNG inline, then the tables, then preformatted texts.
 
-    Everything is in the one file (no external images, scripts or styles),
-    so the page can be mailed or archived next to the CSV.
+    ``tables`` are ``(caption, header, rows)``, ``texts`` ``(caption, text)``
+    (shown as is, e.g. the configuration's YAML). Everything is in the one
+    file (no external images, scripts or styles), so the page can be mailed
+    or archived next to the CSV.
     """
     encoded = base64.b64encode(png).decode("ascii")
     sections = "\n".join(
-        f"<h2>{html.escape(caption)}</h2>\n{_table(header, rows)}"
-        for caption, header, rows in tables
+        [
+            *(
+                f"<h2>{html.escape(caption)}</h2>\n{_table(header, rows)}"
+                for caption, header, rows in tables
+            ),
+            *(
+                f"<h2>{html.escape(caption)}</h2>\n<pre>{html.escape(text)}</pre>"
+                for caption, text in texts
+            ),
+        ]
     )
     return f"""<!DOCTYPE html>
 <html lang="en">
@@ -57,6 +68,7 @@ img {{ max-width: 100%; height: auto; }}
 table {{ border-collapse: collapse; font-size: 0.9em; margin-bottom: 1.5em; }}
 th, td {{ border: 1px solid #bbb; padding: 0.25em 0.6em; text-align: left; }}
 th {{ background: #eee; }}
+pre {{ background: #f6f6f6; border: 1px solid #ddd; padding: 0.6em; font-size: 0.85em; }}
 </style>
 </head>
 <body>

@@ -31,6 +31,7 @@ __all__ = [
     "key_values",
     "lesion_figure",
     "lesion_report_data",
+    "provenance",
 ]
 
 #: Mean-curvature fields and their legend names, the paper's method first.
@@ -335,8 +336,49 @@ def _key_panel(fig: Any, grid: Any, data: LesionReportData) -> None:
     if row.get("warnings"):
         # Wrapped: one long line would widen the figure and squeeze every panel.
         lines += ["", *textwrap.wrap(f"warnings: {row['warnings']}", width=60)]
+    # What made the numbers, so a printed or pasted picture still says so.
+    lines += ["", *_provenance_lines(row)]
     panel.text(0.0, 1.0, "\n".join(lines), va="top", ha="left", family="monospace", fontsize=8.5)
     panel.set_title("key descriptors (the CSV row's values)", fontsize=10, loc="left")
+
+
+def provenance(row: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """Return ``(item, value)`` pairs saying what computed a row: versions, digests, time."""
+    pairs: list[tuple[str, str]] = [("lesioncurv", str(row.get("lesioncurv_version", "")))]
+    pairs += [
+        (column.removeprefix("diagnostics_versions_").replace("_", "-"), str(row[column]))
+        for column in row
+        if column.startswith("diagnostics_versions_")
+    ]
+    pairs += [
+        (item, str(row.get(column, "")))
+        for item, column in (
+            ("configuration sha256", "diagnostics_config_sha256"),
+            ("mask sha256", "diagnostics_mask_sha256"),
+            ("computed (UTC)", "diagnostics_datetime_utc"),
+        )
+    ]
+    return pairs
+
+
+def _provenance_lines(row: Mapping[str, Any]) -> list[str]:
+    """Return the picture's provenance text: versions on wrapped lines, digests cut short."""
+    pairs = provenance(row)
+    versions = ", ".join(
+        f"{item} {value}"
+        for item, value in pairs
+        if "sha256" not in item and item != "computed (UTC)"
+    )
+    lines = [
+        "provenance:",
+        *textwrap.wrap(versions, width=56, initial_indent="  ", subsequent_indent="  "),
+    ]
+    for item, value in pairs:
+        if "sha256" in item:
+            lines.append(f"  {item} {value[:16]}…")
+        elif item == "computed (UTC)":
+            lines.append(f"  computed {value}")
+    return lines
 
 
 def lesion_figure(

@@ -153,8 +153,29 @@ def draw_mesh(
     ax.set_box_aspect((1.0, 1.0, 1.0))
     ax.set_proj_type("ortho")  # culling above assumes a parallel projection
     ax.view_init(elev=elevation, azim=azimuth)
-    ax.set_xlabel("x (mm)", fontsize=7, labelpad=-6)
-    ax.set_ylabel("y (mm)", fontsize=7, labelpad=-6)
-    ax.set_zlabel("z (mm)", fontsize=7, labelpad=-6)
-    ax.tick_params(labelsize=6, pad=-2)
+    _label_axes(ax, low=centre - half, high=centre + half)
     return len(faces)
+
+
+def _label_axes(ax: Any, *, low: np.ndarray, high: np.ndarray) -> None:
+    """Put three ticks on each axis, inside the box, so labels at a corner cannot collide."""
+    for axis, name, start, stop in zip(
+        (ax.xaxis, ax.yaxis, ax.zaxis), "xyz", low, high, strict=True
+    ):
+        # The ends sit at the box's corners, where two axes' labels meet: tick at
+        # 1/6, 1/2 and 5/6 of the side instead, rounded to a readable step.
+        side = float(stop - start)
+        step = _round_step(side / 3.0)
+        middle = step * np.round(0.5 * (start + stop) / step)
+        axis.set_ticks([middle - step, middle, middle + step])
+        axis.set_label_text(f"{name} (mm)", fontsize=7)
+        axis.labelpad = -4
+    ax.tick_params(labelsize=6, pad=-2)
+
+
+def _round_step(step: float) -> float:
+    """Return ``step`` rounded down to 1, 2 or 5 times a power of ten (> 0)."""
+    if not step > 0:
+        return 1.0
+    power = 10.0 ** np.floor(np.log10(step))
+    return float(max(m for m in (1.0, 2.0, 5.0) if m * power <= step) * power)
