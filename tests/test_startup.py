@@ -40,7 +40,10 @@ def _no_workers(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def _table(path: Path) -> pd.DataFrame:
-    return pd.read_csv(path).drop(columns=["elapsed_s"])
+    from lesioncurv.rows import TIMING_COLUMNS  # differ between runs
+
+    table = pd.read_csv(path)
+    return table.drop(columns=[name for name in TIMING_COLUMNS if name in table])
 
 
 def test_extract_of_a_few_masks_runs_in_this_process_with_the_workers_rows(tmp_path, monkeypatch):

@@ -23,6 +23,7 @@ from lesioncurv.batch.child import load_case_function, run_case
 from lesioncurv.batch.errors import CaseInterrupted
 from lesioncurv.batch.parent import CaseWorker, WorkerSettings
 from lesioncurv.batch.protocol import CaseFailed, CaseOutcome
+from lesioncurv.batch.warmup import kernels_cached, warm_up
 from lesioncurv.kernel_cache import CompileNotice, announce_compiling
 
 __all__ = ["run_in_process", "run_locally"]
@@ -130,14 +131,17 @@ def run_in_process(
 ) -> None:
     """Run every case in this process, one after another, calling ``on_result`` as each ends.
 
-    No worker is started and nothing is warmed up: a case's failures become
-    its outcome as in a worker, but a crash ends the process and there is no
-    time or memory limit (``settings.case_timeout`` and ``memory_limit`` must
-    be None). Ctrl-C propagates at once.
+    No worker is started, and nothing is warmed up unless the kernels are not
+    cached yet (then the warm-up compiles them on two cores). A case's failures
+    become its outcome as in a worker, but a crash ends the process and there
+    is no time or memory limit (``settings.case_timeout`` and ``memory_limit``
+    must be None). Ctrl-C propagates at once.
     """
     if settings.case_timeout is not None or settings.memory_limit is not None:
         raise ValueError("cases run in this process cannot have a time or memory limit")
     function = load_case_function(settings.case_function)
+    if settings.case_function is None and cases and not kernels_cached():
+        warm_up(None, settings.config, on_compile=announce_compiling)
     with CompileNotice(announce_compiling):
         for case in cases:
             on_result(case, run_case(function, settings.config, case, interruptible=True))

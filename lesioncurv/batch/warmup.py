@@ -13,18 +13,28 @@ and bounded whatever the configuration (``normal_iterations: 100`` or a tiny
 ``case_timeout`` and ``memory_limit``, not here), while the kernels and their
 argument types are the ones the cases use.
 
+When the curvature kernels are not cached yet, the warm-up compiles on two
+cores: a helper process compiles the curvature kernels (meshing the cube's
+raw surface for them) while this process compiles the surface modes'
+kernels; then the cube is extracted once more, loading the helper's work from
+the cache.
+
 Used by a batch worker before it reports ready (the first worker of a local
-batch starts alone, so the others load what it compiled), and by the
+batch starts alone, so the others load what it compiled), by ``lesioncurv
+extract`` in its own process when the cache is empty, and by the
 ``lesioncurv warmup`` command (container builds).
 """
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
 import sys
 from collections.abc import Callable, Mapping
 from typing import Any
 
-__all__ = ["warm_up", "warm_up_config", "warm_up_configs"]
+__all__ = ["kernels_cached", "warm_up", "warm_up_config", "warm_up_configs"]
 
 #: Configuration keys whose values decide which kernels run; all others take their defaults.
 _KERNEL_KEYS = ("components", "normals", "weighting", "methods", "directions")
@@ -96,9 +106,69 @@ def warm_up(
     try:
         from lesioncurv.rows import extract
 
+        warm = warm_up_config(config)
         with CompileNotice(on_compile or (lambda: None)):
-            extract(_cube_mask(), config=warm_up_config(config))
+            if not kernels_cached():
+                _compile_on_two_cores(warm)
+            extract(_cube_mask(), config=warm)
     except Exception as error:
         print(f"lesioncurv: warm-up failed ({error!r})", file=sys.stderr)
         return False
     return True
+
+
+def kernels_cached() -> bool:
+    """Return whether the curvature kernels were compiled on this machine before.
+
+    A look for the cache index of the largest kernel (numba names it after
+    the source line, so an edited kernel file counts as not cached); anything
+    unexpected counts as cached, which only means compiling in one process.
+    """
+    try:
+        from lesioncurv.curvature import _kernels
+
+        kernel: Any = _kernels.face_and_vertex_curvatures
+        return bool(os.path.exists(kernel._cache._cache_file._index_path))
+    except Exception:  # pragma: no cover - another numba's cache layout
+        return True
+
+
+def _compile_on_two_cores(warm: Mapping[str, Any]) -> None:
+    """Compile the curvature kernels in a helper process while this one compiles the surface
+    modes' kernels on the cube; return when both are done (the helper's are then cached)."""
+    from lesioncurv.config import load_config
+    from lesioncurv.lesions import SHAPE_MODE, configured_surfaces
+
+    helper = subprocess.Popen(
+        [sys.executable, "-c", _HELPER.format(path=list(sys.path)), json.dumps(warm)],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        config = load_config(warm)
+        cube = _cube_mask()
+        for mode, options in [(SHAPE_MODE, {})] + [
+            (entry["mode"], entry["options"]) for entry in config["surfaces"]
+        ]:
+            configured_surfaces(cube, None, config, mode, options)
+    finally:
+        helper.wait()
+
+
+# The helper is started like a batch worker (``python -c``, the same sys.path).
+_HELPER = (
+    "import sys; sys.path[:0] = {path!r}; "
+    "from lesioncurv.batch.warmup import _compile_curvature; _compile_curvature(sys.argv[1])"
+)
+
+
+def _compile_curvature(warm_json: str) -> None:
+    """The helper's work: the curvatures (and mesh checks) of the cube's raw surface."""
+    from lesioncurv.config import load_config
+    from lesioncurv.lesions import SHAPE_MODE, configured_curvatures, curvature_methods
+    from lesioncurv.surface import surface_from_mask
+
+    config = load_config(json.loads(warm_json))
+    for surface in surface_from_mask(_cube_mask(), mode=SHAPE_MODE):
+        configured_curvatures(surface, config, methods=curvature_methods(config))

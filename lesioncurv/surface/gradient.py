@@ -31,16 +31,9 @@ def interior_gradient(field, i, j, k, step0, step1, step2):  # pragma: no cover 
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _border_difference(field, i, j, k, axis, index, n, step):  # pragma: no cover - compiled
-    """One component at any node: central inside, one-sided on the border."""
-    lo = index - 1 if index > 0 else 0
-    hi = index + 1 if index < n - 1 else n - 1
-    if axis == 0:
-        difference = field[hi, j, k] - field[lo, j, k]
-    elif axis == 1:
-        difference = field[i, hi, k] - field[i, lo, k]
-    else:
-        difference = field[i, j, hi] - field[i, j, lo]
+def _scaled_difference(difference, index, n, step):  # pragma: no cover - compiled
+    """One component from ``f[index + 1] − f[index − 1]`` (clamped to the grid): central
+    inside, one-sided on the border."""
     if 0 < index < n - 1:
         return difference / (2.0 * step)
     return difference / step
@@ -57,8 +50,13 @@ def node_gradient(field, i, j, k, step0, step1, step2):  # pragma: no cover - co
     nx, ny, nz = field.shape
     if 0 < i < nx - 1 and 0 < j < ny - 1 and 0 < k < nz - 1:
         return interior_gradient(field, i, j, k, step0, step1, step2)
+    # the neighbours clamped to the grid: no branch on a literal axis, so one
+    # compiled body serves the three components
+    i0, i1 = max(i - 1, 0), min(i + 1, nx - 1)
+    j0, j1 = max(j - 1, 0), min(j + 1, ny - 1)
+    k0, k1 = max(k - 1, 0), min(k + 1, nz - 1)
     return (
-        _border_difference(field, i, j, k, 0, i, nx, step0),
-        _border_difference(field, i, j, k, 1, j, ny, step1),
-        _border_difference(field, i, j, k, 2, k, nz, step2),
+        _scaled_difference(field[i1, j, k] - field[i0, j, k], i, nx, step0),
+        _scaled_difference(field[i, j1, k] - field[i, j0, k], j, ny, step1),
+        _scaled_difference(field[i, j, k1] - field[i, j, k0], k, nz, step2),
     )

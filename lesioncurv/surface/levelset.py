@@ -79,7 +79,8 @@ def _lower_envelope(
         bounds[count + 1] = np.inf
         count += 1
     if count == 0:
-        out[:] = np.inf
+        for q in range(n):
+            out[q] = np.inf
         return
     j = 0
     for q in range(n):
@@ -94,17 +95,29 @@ def _lower_envelope(
 @njit(cache=True, error_model="numpy")
 # C901 allowed (a numba kernel): the separable exact EDT, one pass per axis with its
 # lower-envelope branches, kept as one compiled loop nest (no per-line Python call)
-def _squared_distance_to_background(mask: np.ndarray, spacing: np.ndarray) -> np.ndarray:  # noqa: C901
-    """Return the exact squared Euclidean distance (mm²) of every voxel to the nearest False one.
+def _squared_distance_to_background(  # noqa: C901
+    mask: np.ndarray,
+    spacing: np.ndarray,
+    squared: np.ndarray,
+    last: np.ndarray,
+    line: np.ndarray,
+    out: np.ndarray,
+    nodes: np.ndarray,
+    bounds: np.ndarray,
+) -> None:
+    """Write the exact squared Euclidean distance (mm²) of every voxel to the nearest False
+    one into ``squared`` (the mask's shape).
 
     Separable: the distance along axis 0 first (a forward and a backward
     scan), then the lower envelope along axes 1 and 2. The squares are added
     in axis order 0, 1, 2, as scipy's ``distance_transform_edt`` adds them.
+    ``last`` (int64, the shape of one slice, filled with -1) and the line
+    scratch ``line``, ``out``, ``nodes`` (int64) of ``max(ny, nz)`` entries
+    and ``bounds`` of one more are given by the caller, so the kernel
+    allocates nothing (each allocation is compiled code of its own).
     """
     nx, ny, nz = mask.shape
-    squared = np.empty((nx, ny, nz))
     step = spacing[0]
-    last = np.full((ny, nz), -1, dtype=np.int64)
     for i in range(nx):
         for j in range(ny):
             for k in range(nz):
@@ -116,7 +129,9 @@ def _squared_distance_to_background(mask: np.ndarray, spacing: np.ndarray) -> np
                 else:
                     offset = step * (i - last[j, k])
                     squared[i, j, k] = offset * offset
-    last[:, :] = -1
+    for j in range(ny):
+        for k in range(nz):
+            last[j, k] = -1
     for i in range(nx - 1, -1, -1):
         for j in range(ny):
             for k in range(nz):
@@ -125,11 +140,6 @@ def _squared_distance_to_background(mask: np.ndarray, spacing: np.ndarray) -> np
                 elif last[j, k] >= 0:
                     offset = step * (last[j, k] - i)
                     squared[i, j, k] = min(squared[i, j, k], offset * offset)
-    size = max(ny, nz)
-    line = np.empty(size)
-    out = np.empty(size)
-    nodes = np.empty(size, dtype=np.int64)
-    bounds = np.empty(size + 1)
     for i in range(nx):
         for k in range(nz):
             for j in range(ny):
@@ -139,8 +149,8 @@ def _squared_distance_to_background(mask: np.ndarray, spacing: np.ndarray) -> np
                 squared[i, j, k] = out[j]
         for j in range(ny):
             _lower_envelope(squared[i, j, :], spacing[2], out[:nz], nodes, bounds)
-            squared[i, j, :] = out[:nz]
-    return squared
+            for k in range(nz):  # elementwise: a slice assignment compiles a shape check
+                squared[i, j, k] = out[k]
 
 
 def distance_to_background(mask: np.ndarray, spacing: np.ndarray) -> np.ndarray:
@@ -153,7 +163,19 @@ def distance_to_background(mask: np.ndarray, spacing: np.ndarray) -> np.ndarray:
     mask = np.ascontiguousarray(mask, dtype=bool)
     if mask.ndim != 3 or mask.all():
         return np.asarray(ndimage.distance_transform_edt(mask, sampling=spacing), dtype=np.float64)
-    squared = _squared_distance_to_background(mask, np.asarray(spacing, dtype=np.float64))
+    _, ny, nz = mask.shape
+    size = max(ny, nz)
+    squared = np.empty(mask.shape)
+    _squared_distance_to_background(
+        mask,
+        np.asarray(spacing, dtype=np.float64),
+        squared,
+        np.full((ny, nz), -1, dtype=np.int64),
+        np.empty(size),
+        np.empty(size),
+        np.empty(size, dtype=np.int64),
+        np.empty(size + 1),
+    )
     return np.sqrt(squared, out=squared)
 
 

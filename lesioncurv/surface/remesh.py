@@ -87,14 +87,24 @@ def _sample_trilinear(field: np.ndarray, points: np.ndarray) -> tuple[np.ndarray
     return values, gradients
 
 
-# The sweep runs as three passes over the vertices (tangential target, Newton
-# step, Newton step + bound) rather than one: within a vertex the three field
-# samples depend on each other, so a fused loop waits on memory; separate
-# passes keep many independent samples in flight (measured 3.3 ms fused
-# against 2.4 ms for three passes, 17,500 vertices).
+def _rows(array: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three columns of an (n, 3) array."""
+    return array[:, 0], array[:, 1], array[:, 2]
 
 
-@njit(cache=True, error_model="numpy")
+def _length(array: np.ndarray) -> np.ndarray:
+    """The length of every row of an (n, 3) array, summed in axis order as the kernels did."""
+    x, y, z = _rows(array)
+    return np.sqrt(x * x + y * y + z * z)
+
+
+# The sweep is numpy around one compiled sampler (:func:`_sample_trilinear`):
+# the field samples are the work, and the per-vertex arithmetic around them
+# costs a few vector passes, so it is not worth compiled kernels of its own
+# (each would be compiled on a machine's first run). The operations and their
+# order are those of the former per-vertex loops, so the bits are the same.
+
+
 def _tangential_targets(
     field: np.ndarray,
     world: np.ndarray,
@@ -108,51 +118,30 @@ def _tangential_targets(
     The move is tangential: projected onto the plane normal to the field
     gradient (per mm) at the vertex, and shortened to at most ``limit`` mm.
     """
-    target = np.empty_like(world)
-    m0, m1, m2 = metric[0], metric[1], metric[2]
-    for v in range(world.shape[0]):
-        _, g0, g1, g2 = _sample_point(field, world[v, 0] / m0, world[v, 1] / m1, world[v, 2] / m2)
-        g0, g1, g2 = g0 / m0, g1 / m1, g2 / m2
-        norm = max(np.sqrt(g0 * g0 + g1 * g1 + g2 * g2), 1e-12)
-        n0, n1, n2 = g0 / norm, g1 / norm, g2 / norm
-        d0 = neighbour_mean[v, 0] - world[v, 0]
-        d1 = neighbour_mean[v, 1] - world[v, 1]
-        d2 = neighbour_mean[v, 2] - world[v, 2]
-        along = d0 * n0 + d1 * n1 + d2 * n2
-        d0 = (d0 - along * n0) * step
-        d1 = (d1 - along * n1) * step
-        d2 = (d2 - along * n2) * step
-        scale = min(1.0, limit / max(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), 1e-12))
-        target[v, 0] = (world[v, 0] + d0 * scale) / m0
-        target[v, 1] = (world[v, 1] + d1 * scale) / m1
-        target[v, 2] = (world[v, 2] + d2 * scale) / m2
-    return target
+    gradient = _sample_trilinear(field, world / metric)[1] / metric
+    normal = gradient / np.maximum(_length(gradient), 1e-12)[:, None]
+    move = neighbour_mean - world
+    m0, m1, m2 = _rows(move)
+    n0, n1, n2 = _rows(normal)
+    along = m0 * n0 + m1 * n1 + m2 * n2
+    move = (move - along[:, None] * normal) * step
+    scale = np.minimum(1.0, limit / np.maximum(_length(move), 1e-12))
+    return (world + move * scale[:, None]) / metric
 
 
-@njit(cache=True, error_model="numpy")
 def _newton_step(field: np.ndarray, points: np.ndarray) -> None:
     """Move ``points`` (index units, in place) one Newton step towards ``field == 0``."""
-    for v in range(points.shape[0]):
-        value, g0, g1, g2 = _sample_point(field, points[v, 0], points[v, 1], points[v, 2])
-        offset = value / max(g0 * g0 + g1 * g1 + g2 * g2, 1e-12)
-        points[v, 0] -= offset * g0
-        points[v, 1] -= offset * g1
-        points[v, 2] -= offset * g2
+    value, gradient = _sample_trilinear(field, points)
+    g0, g1, g2 = _rows(gradient)
+    offset = value / np.maximum(g0 * g0 + g1 * g1 + g2 * g2, 1e-12)
+    points -= offset[:, None] * gradient
 
 
-@njit(cache=True, error_model="numpy")
 def _within(start: np.ndarray, proposed: np.ndarray, bound: float) -> np.ndarray:
     """Return ``proposed`` pulled back to at most ``bound`` from ``start`` (per vertex)."""
-    result = np.empty_like(proposed)
-    for v in range(start.shape[0]):
-        s0 = proposed[v, 0] - start[v, 0]
-        s1 = proposed[v, 1] - start[v, 1]
-        s2 = proposed[v, 2] - start[v, 2]
-        scale = min(1.0, bound / max(np.sqrt(s0 * s0 + s1 * s1 + s2 * s2), 1e-12))
-        result[v, 0] = start[v, 0] + s0 * scale
-        result[v, 1] = start[v, 1] + s1 * scale
-        result[v, 2] = start[v, 2] + s2 * scale
-    return result
+    shift = proposed - start
+    scale = np.minimum(1.0, bound / np.maximum(_length(shift), 1e-12))
+    return start + shift * scale[:, None]
 
 
 class FieldSampler:
