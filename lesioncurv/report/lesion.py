@@ -371,7 +371,9 @@ def _provenance_lines(row: Mapping[str, Any]) -> list[str]:
     )
     lines = [
         "provenance:",
-        *textwrap.wrap(versions, width=56, initial_indent="  ", subsequent_indent="  "),
+        *textwrap.wrap(
+            versions, width=56, initial_indent="  ", break_on_hyphens=False, subsequent_indent="  "
+        ),
     ]
     for item, value in pairs:
         if "sha256" in item:
