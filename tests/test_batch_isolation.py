@@ -92,7 +92,7 @@ def test_memory_limit_without_proc_uses_rlimit(tmp_path, monkeypatch):
 
 
 def test_output_with_two_workers_equals_one_worker(tmp_path):
-    names = ["a_slow0.6_lesions=2.nii", "b_lesions=3.nii", "c_bad.nii", "d.nii", "e_exit.nii"]
+    names = ["a_slow3_lesions=2.nii", "b_lesions=3.nii", "c_bad.nii", "d.nii", "e_exit.nii"]
     names += [f"f{n}_lesions={n % 4 + 1}.nii" for n in range(5)]
     cases = read_cases_csv(make_cases(tmp_path, names))
     log = tmp_path / "two.log"
@@ -101,7 +101,7 @@ def test_output_with_two_workers_equals_one_worker(tmp_path):
     assert (serial.ok, serial.failed) == (parallel.ok, parallel.failed) == (8, 2)
     assert read_rows(tmp_path / "two.csv") == read_rows(tmp_path / "one.csv")
     finished = [line.split()[3] for line in log.read_text().splitlines() if " ok: " in line]
-    assert finished.index("1_a_slow0.6_lesions=2") > 0  # the rows were reordered at the end
+    assert finished.index("1_a_slow3_lesions=2") > 0  # the rows were reordered at the end
 
 
 def test_progress_bar_on_request_and_off_when_not_a_terminal(tmp_path, capsys):
