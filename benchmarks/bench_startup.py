@@ -113,19 +113,28 @@ def _import_time(python: Path, work: Path, runs: int) -> str:
     return f"{'import lesioncurv':<34} {statistics.median(times):6.3f} s   [{load}; {runs} runs]"
 
 
+def _extract(lesioncurv: Path, repo: Path, work: Path, cache: Path) -> tuple[float, float]:
+    """Time one ``lesioncurv extract`` of the sphere into a new ``f.csv`` (else it resumes)."""
+    output = work / "f.csv"
+    for stale in (output, work / "f.csv.batch.json"):
+        stale.unlink(missing_ok=True)
+    return _timed(
+        [str(lesioncurv), "extract", str(repo / SPHERE), "-o", str(output)], cwd=work, cache=cache
+    )
+
+
 def _extract_runs(lesioncurv: Path, repo: Path, work: Path, runs: int) -> list[str]:
-    command = [str(lesioncurv), "extract", str(repo / SPHERE), "-o", str(work / "f.csv")]
     lines = []
     load = _load()
     cold = []
     for _ in range(runs):
         with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
-            cold.append(_timed(command, cwd=work, cache=Path(cache)))
+            cold.append(_extract(lesioncurv, repo, work, Path(cache)))
     lines.append(_median_line("cold extract (empty cache)", cold, load))
     warm_cache = work / "warm-cache"
-    _timed(command, cwd=work, cache=warm_cache)  # fills the cache
+    _extract(lesioncurv, repo, work, warm_cache)  # fills the cache
     load = _load()
-    warm = [_timed(command, cwd=work, cache=warm_cache) for _ in range(runs)]
+    warm = [_extract(lesioncurv, repo, work, warm_cache) for _ in range(runs)]
     lines.append(_median_line("warm extract", warm, load))
     return lines
 

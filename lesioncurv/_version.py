@@ -1,6 +1,8 @@
-from importlib.metadata import PackageNotFoundError, version
+"""The package version, one literal kept equal to pyproject.toml's (tests/test_startup.py).
 
-try:
-    __version__ = version("lesioncurv")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.1.0"
+Not read from the installed metadata: ``importlib.metadata`` costs about 0.1 s
+of every ``import lesioncurv`` (it imports the email parser and scans every
+installed distribution).
+"""
+
+__version__ = "0.1.0"

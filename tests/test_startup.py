@@ -8,6 +8,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -213,7 +214,7 @@ def _drop_privileges() -> None:
             raise OSError(ctypes.get_errno(), "prctl(PR_CAPBSET_DROP) failed")
 
 
-def _read_only_runner(tmp_path: Path) -> tuple[dict[str, str], object]:
+def _read_only_runner(tmp_path: Path) -> tuple[dict[str, str], Callable[[], None] | None]:
     """Return (environment, preexec_fn) that run Python on a read-only copy of lesioncurv,
     with a fresh home folder (root runs it without the privilege to write anywhere)."""
     copy = tmp_path / "read-only"
@@ -235,7 +236,7 @@ def _read_only_runner(tmp_path: Path) -> tuple[dict[str, str], object]:
         [sys.executable, "-c", f"open({str(copy / 'probe')!r}, 'w')"],
         cwd=tmp_path,  # not the checkout: ``python -c`` puts the working folder first on sys.path
         env=environment,
-        preexec_fn=preexec,  # type: ignore[arg-type]
+        preexec_fn=preexec,
         capture_output=True,
     )
     if probe.returncode == 0:
@@ -257,7 +258,7 @@ def test_read_only_install_caches_in_a_user_folder_and_compiles_once(tmp_path):
             [sys.executable, "-c", code],
             cwd=tmp_path,
             env=environment,
-            preexec_fn=preexec,  # type: ignore[arg-type]
+            preexec_fn=preexec,
             capture_output=True,
             text=True,
         )
@@ -287,3 +288,23 @@ def test_warmup_command_compiles_into_the_cache_and_says_where(tmp_path):
     assert f"cache: {tmp_path / 'cache'}" in first.stderr
     second = subprocess.run(command, env=environment, capture_output=True, text=True)
     assert second.returncode == 0 and kernel_cache.COMPILE_NOTICE not in second.stderr
+
+
+def test_version_literal_matches_pyproject_and_the_installed_metadata():
+    import importlib.metadata
+    import re
+
+    from lesioncurv import __version__
+
+    pyproject = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
+    found = re.search(r'^version = "([^"]+)"$', pyproject, re.MULTILINE)
+    assert found is not None and found[1] == __version__
+    assert __version__ == importlib.metadata.version("lesioncurv")
+
+
+def test_import_lesioncurv_imports_no_stage_and_no_numba():
+    heavy = "{'numba', 'numpy', 'importlib.metadata'}"
+    code = f"import sys, lesioncurv; print(sorted(m for m in sys.modules if m in {heavy}))"
+    completed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert completed.returncode == 0, completed.stderr
+    assert completed.stdout.strip() == "[]"
