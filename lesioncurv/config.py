@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import re
 import textwrap
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -58,6 +58,7 @@ __all__ = [
     "MAX_NESTING",
     "ExtractionConfig",
     "SurfaceSpec",
+    "apply_settings",
     "config_to_yaml",
     "load_config",
 ]
@@ -190,6 +191,13 @@ class ExtractionConfig(Options, Mapping[str, Any]):
         "smallest lesion (voxels) that gets features; a smaller one gives a row with status "
         "skipped that says why (PyRadiomics' minimumROISize)",
         minimum=1,
+        maximum=MAX_LABEL,
+    )
+    max_labels: int = integer(
+        100,
+        "most distinct labels a mask may hold when every label is described; more is refused "
+        "as probably an image, not a segmentation (0: no limit; listed labels are not checked)",
+        minimum=0,
         maximum=MAX_LABEL,
     )
     geometry_tolerance: float = number(
@@ -378,6 +386,33 @@ def load_config(
     path = Path(config)
     data = _read_config_file(path)
     return ExtractionConfig.from_mapping({} if data is None else data, where=str(path))
+
+
+def apply_settings(
+    config: str | Path | Mapping[str, Any] | ExtractionConfig | None, settings: Sequence[str]
+) -> ExtractionConfig:
+    """Return a configuration with ``KEY=VALUE`` settings applied over it (the CLI's ``-s``).
+
+    Each value is read as YAML (``-s min_voxels=10``, ``-s normals=angle``,
+    ``-s "percentiles=[5, 50, 95]"``, ``-s geometry_tolerance=1e-2``); keys are
+    the flat keys of the file format, a later setting of a key wins.
+
+    Raises
+    ------
+    ConfigError
+        A setting without ``=``, an unknown key or a bad value; the message
+        names the setting.
+    """
+    values: dict[str, Any] = {}
+    for text in settings:
+        key, equals, value = text.partition("=")
+        key = key.strip()
+        if not equals or not key:
+            raise ConfigError(f"-s {text!r}: a setting is KEY=VALUE, e.g. -s min_voxels=10")
+        values[key] = _load_yaml(value, f"-s {key}")
+    base = load_config(config)
+    where = "settings " + " ".join(f"-s {text}" for text in settings)
+    return ExtractionConfig.from_mapping({**dict(base), **values}, where=where)
 
 
 # ----------------------------------------------------------------------------- writing YAML

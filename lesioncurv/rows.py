@@ -36,6 +36,7 @@ from lesioncurv.diagnostics import (
     mask_diagnostics,
     utc_now,
 )
+from lesioncurv.errors import MaskValueError
 from lesioncurv.lesions import (
     SHAPE_MODE,
     LesionResult,
@@ -238,6 +239,30 @@ def _lesion_row(
     return row
 
 
+def _check_label_count(mask: Mask, limit: int) -> None:
+    """Raise MaskValueError when a mask holds more than ``limit`` labels (0: no limit).
+
+    Hundreds of "lesions" in one mask is an image passed as a mask far more
+    often than a segmentation: refusing before any meshing saves the minutes
+    it would take and says what to do.
+    """
+    if not limit:
+        return
+    values = mask.labels
+    high = int(values.max()) if values.size else 0
+    if high <= 1 << 16:  # a histogram is fast; np.unique would sort the volume
+        count = int(np.count_nonzero(np.bincount(values.ravel().astype(np.intp, copy=False))[1:]))
+    else:
+        count = int(np.count_nonzero(np.unique(values)))
+    if count > limit:
+        raise MaskValueError(
+            f"{mask.source}: mask holds {count} distinct labels, more than max_labels = {limit}: "
+            "is it an image rather than a segmentation? Give the label(s) to describe "
+            "(--label, or the configuration's labels), or raise max_labels (--max-labels; "
+            "0: no limit)"
+        )
+
+
 def _skipped_row(
     raw: Surface, config: ExtractionConfig, columns: list[str], *, case_id: str, image: str
 ) -> dict[str, Any]:
@@ -285,6 +310,8 @@ def _lesion_results(mask: Any, keywords: LesionKeywords, function: str) -> Itera
     labels = [label] if isinstance(label, int) else label
     if labels is None:
         labels = config["labels"]
+    if labels is None:
+        _check_label_count(mask, config["max_labels"])
     columns = row_columns(config)
     shared = mask_diagnostics(source, mask, config)
     for raw, surfaces in lesion_surfaces(mask, labels, config):
