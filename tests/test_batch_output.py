@@ -31,7 +31,7 @@ def run(cases_csv: Path, output: Path, **options):
         output,
         case_function=fake_extract,
         columns=options.pop("columns", FAKE_COLUMNS),
-        progress=False,
+        progress=options.pop("progress", False),
         **options,
     )
 
@@ -264,3 +264,54 @@ def test_second_writer_is_locked_out(tmp_path):
     finally:
         first.close()
     ResultsFile.open(output, list(FAKE_COLUMNS), **options).close()  # released on close
+
+
+def stop_on_second(mask, *, label=None, config=None, image=None, case_id=None):
+    """A case function for in-process runs: the second case is a Ctrl-C."""
+    if "second" in mask:
+        raise KeyboardInterrupt
+    return fake_extract(mask, label=label, config=config, image=image, case_id=case_id)
+
+
+def test_an_interrupt_closes_the_bar_before_one_warning(tmp_path, capsys):
+    from lesioncurv.batch.errors import BatchInterrupted
+
+    cases_csv = make_cases(tmp_path, ["first.nii", "second.nii", "third.nii"])
+    logger = logging.getLogger("lesioncurv.batch")
+    handler = logging.StreamHandler()  # as the CLI does: records on (captured) stderr
+    logger.addHandler(handler)
+    try:
+        with pytest.raises(BatchInterrupted):
+            run_batch(
+                read_cases_csv(cases_csv),
+                tmp_path / "features.csv",
+                case_function=stop_on_second,
+                columns=FAKE_COLUMNS,
+                progress=True,
+                in_process=True,
+            )
+    finally:
+        logger.removeHandler(handler)
+    err = capsys.readouterr().err
+    assert err.count("interrupted after 1 case(s)") == 1
+    # the warning starts a line of its own: the bar was closed (with its newline) first
+    assert "\ninterrupted after 1 case(s)" in err
+
+
+def test_a_terminal_without_columns_gets_a_fixed_bar(tmp_path, monkeypatch, capsys):
+    import os as os_module
+
+    from lesioncurv.batch import runner
+
+    monkeypatch.setattr(
+        runner.shutil, "get_terminal_size", lambda fallback: os_module.terminal_size((0, 0))
+    )
+    assert runner._bar_width() == 80
+    cases_csv = make_cases(tmp_path, ["a.nii", "b.nii"])
+    run(cases_csv, tmp_path / "features.csv", progress=True)
+    bar = capsys.readouterr().err
+    assert "lesioncurv: 100%" in bar and "2/2" in bar  # drawn, not blank
+    monkeypatch.setattr(
+        runner.shutil, "get_terminal_size", lambda fallback: os_module.terminal_size((120, 40))
+    )
+    assert runner._bar_width() is None  # a real terminal: the bar follows its width

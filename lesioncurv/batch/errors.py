@@ -20,6 +20,7 @@ from lesioncurv.errors import LesioncurvError
 
 __all__ = [
     "BatchError",
+    "BatchInterrupted",
     "CaseFailure",
     "CaseInterrupted",
     "CaseMemoryLimit",
@@ -33,6 +34,11 @@ __all__ = [
 
 class BatchError(LesioncurvError, ValueError):
     """A batch cannot run as asked (bad options, a worker that cannot start, ...)."""
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM stopped a batch; the finished cases are on disk and the
+    interruption was logged (``lesioncurv.batch``), so a caller need not say it again."""
 
 
 class CasesFileError(BatchError):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import shutil
 import signal
 import sys
 import threading
@@ -18,13 +19,16 @@ from tqdm import tqdm
 from lesioncurv._version import __version__
 from lesioncurv.batch.cases import Case, read_cases_csv
 from lesioncurv.batch.csvio import ResultsFile, error_cell, output_header
-from lesioncurv.batch.errors import BatchError, CaseFailure, CaseRaised
+from lesioncurv.batch.errors import BatchError, BatchInterrupted, CaseFailure, CaseRaised
 from lesioncurv.batch.parent import WorkerSettings
 from lesioncurv.batch.protocol import CaseFailed, CaseOutcome
 
 __all__ = ["BatchSummary", "default_jobs", "run_batch"]
 
 logger = logging.getLogger("lesioncurv.batch")
+#: A terminal narrower than this gets a progress bar of the fallback width.
+_NARROWEST_BAR = 20
+_FALLBACK_BAR_WIDTH = 80
 
 
 @dataclass(frozen=True)
@@ -180,13 +184,17 @@ class _Recorder:
         self.skipped = skipped
         self.ok = 0
         self.failed = 0
+        width = _bar_width()
         self.bar = tqdm(
             total=total,
             initial=skipped,
             disable=not progress,
             file=sys.stderr,
             unit="case",
-            dynamic_ncols=True,
+            # A terminal that reports no width (0 columns: some CI logs, emacs
+            # shells) would get a blank bar: give it a fixed one instead.
+            dynamic_ncols=width is None,
+            ncols=width,
             desc="lesioncurv",
         )
 
@@ -215,6 +223,12 @@ class _Recorder:
                 logger.info("%s traceback:\n%s", case.case_id, outcome.failure.detail)
         self.bar.set_postfix(ok=self.ok + self.skipped, failed=self.failed, refresh=False)
         self.bar.update(1)
+
+
+def _bar_width() -> int | None:
+    """Return a fixed progress-bar width when the terminal reports too few columns, else None."""
+    columns = shutil.get_terminal_size(fallback=(0, 0)).columns
+    return None if columns >= _NARROWEST_BAR else _FALLBACK_BAR_WIDTH
 
 
 @contextlib.contextmanager
@@ -454,12 +468,14 @@ def _run(
             with _sigterm_as_interrupt():
                 backend.run(pending, settings, record)
                 results.finish(case_ids)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as interrupt:
+            # The bar first, so the warning starts on a line of its own.
+            record.bar.close()
             logger.warning(
                 "interrupted after %d case(s); run the same command again to resume",
                 record.ok + record.failed,
             )
-            raise
+            raise BatchInterrupted(str(interrupt)) from interrupt
         finally:
             record.bar.close()
             results.close()
