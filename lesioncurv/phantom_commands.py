@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lesioncurv.errors import ConfigError
+from lesioncurv.errors import ConfigError, output_error
 
 __all__ = ["run_phantom_command"]
 
@@ -49,6 +49,12 @@ def run_phantom_command(args: argparse.Namespace) -> list[Path]:
         shape = Ellipsoid(semi_axes=tuple(args.semi_axes))
     else:
         shape = Torus(major_radius=args.major_radius, minor_radius=args.minor_radius)
+    output = Path(args.output)
+    if not output.name.lower().endswith((".nii", ".nii.gz")):
+        raise ConfigError(
+            f"{output}: phantoms are written as NIfTI; name the output .nii.gz or .nii "
+            "(convert it afterwards if you need another format)"
+        )
     orientation = _oblique_orientation() if args.oblique else None
     mask = render_mask(
         shape,
@@ -56,4 +62,7 @@ def run_phantom_command(args: argparse.Namespace) -> list[Path]:
         orientation=orientation,
         source=f"<phantom {args.kind}>",
     )
-    return [write_nifti(mask, args.output)]
+    try:
+        return [write_nifti(mask, output)]
+    except OSError as error:
+        raise output_error(output, "phantom", error) from error

@@ -30,7 +30,8 @@ Placeholders
     The sandbox holds ``phantoms/`` and ``tests/`` (links to the repository's)
     and small bundled masks under the names the pages use: ``case1.nii.gz``
     and ``lesion.nii.gz`` (the IBSI phantom mask), ``case2.nrrd`` (PyRadiomics'
-    breast1 label), ``cases.csv`` (those two, PyRadiomics' format). Sizes are
+    breast1 label), ``case3.nii.gz`` (the bundled two-lesion phantom),
+    ``cases.csv`` (case1 and case2, PyRadiomics' format). Sizes are
     capped so the test stays short: ``--n-per-class`` to 2, ``--jobs`` to 2.
 
 Expected exit status
@@ -194,6 +195,7 @@ def _sandbox(folder: Path) -> Path:
     ibsi = ROOT / "tests" / "data" / "ibsi" / "mask.nii.gz"
     shutil.copy(ibsi, folder / "case1.nii.gz")
     shutil.copy(ibsi, folder / "lesion.nii.gz")
+    shutil.copy(ROOT / "phantoms" / "data" / "two_lesions.nii.gz", folder / "case3.nii.gz")
     breast = sitk.ReadImage(str(ROOT / "tests" / "data" / "pyradiomics" / "breast1_label.nrrd"))
     sitk.WriteImage(breast, str(folder / "case2.nrrd"))
     (folder / "cases.csv").write_text("Image,Mask\n,case1.nii.gz\n,case2.nrrd\n")
