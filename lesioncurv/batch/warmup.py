@@ -170,5 +170,6 @@ def _compile_curvature(warm_json: str) -> None:
     from lesioncurv.surface import surface_from_mask
 
     config = load_config(json.loads(warm_json))
-    for surface in surface_from_mask(_cube_mask(), mode=SHAPE_MODE):
+    # validate=False: the surface checks' kernels are the other process's work
+    for surface in surface_from_mask(_cube_mask(), mode=SHAPE_MODE, validate=False):
         configured_curvatures(surface, config, methods=curvature_methods(config))
