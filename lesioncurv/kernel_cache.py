@@ -34,7 +34,7 @@ __all__ = [
 #: The one line said while the kernels compile (numbers measured on the
 #: 2-core development machine, default configuration; see docs/architecture.md).
 COMPILE_NOTICE = (
-    "lesioncurv: compiling the curvature kernels once for this machine (about 5 s); "
+    "lesioncurv: compiling the curvature kernels once for this machine (about 10 s); "
     "later runs load them from the cache"
 )
 
