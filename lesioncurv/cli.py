@@ -374,6 +374,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     cohort.add_argument("--classes", nargs="+", default=None, help="classes to draw (default: all)")
     cohort.add_argument("--seed", type=int, default=0, help="random seed (same seed, same files)")
+    cohort.add_argument(
+        "--variant",
+        default="default",
+        help="named cohort configuration: default, or independent (other shape and noise "
+        "distributions; phantoms.cohort.COHORT_VARIANTS)",
+    )
 
     config = commands.add_parser(
         "config",

@@ -33,15 +33,26 @@ def run_phantom_command(args: argparse.Namespace) -> list[Path]:
     if args.kind == "bundled":
         return write_bundled(args.output)
     if args.kind == "cohort":
-        from phantoms.cohort import CLASSES, write_cohort
+        from phantoms.cohort import CLASSES, COHORT_VARIANTS, write_cohort
 
         classes = CLASSES if args.classes is None else tuple(args.classes)
         unknown = sorted(set(classes) - set(CLASSES))
         if unknown:
             raise ConfigError(f"unknown cohort classes {unknown}; choose from {list(CLASSES)}")
-        return [
-            write_cohort(args.output, n_per_class=args.n_per_class, seed=args.seed, classes=classes)
-        ]
+        variant = getattr(args, "variant", "default")
+        if variant not in COHORT_VARIANTS:
+            raise ConfigError(
+                f"unknown cohort variant {variant!r}; choose from {list(COHORT_VARIANTS)}"
+            )
+        config = COHORT_VARIANTS[variant]
+        written = write_cohort(
+            args.output,
+            n_per_class=args.n_per_class,
+            seed=args.seed,
+            classes=classes,
+            config=config,
+        )
+        return [written]
     shape: Shape
     if args.kind == "sphere":
         shape = Sphere(radius=args.radius)

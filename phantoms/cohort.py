@@ -28,6 +28,19 @@ so case n of every class has the same body (matched design; cross-validate
 grouped by case number then, or twins in other folds bias shape-only
 classifiers below 0.5). Every distribution is a field of :class:`CohortConfig`.
 
+:data:`COHORT_VARIANTS` names whole configurations: ``default`` (the above)
+and ``independent``, drawn from other distributions throughout, so that a
+descriptor chosen on one generator can be checked on another: fewer, longer
+and thinner spicules (2–7, 3–10 mm, 0.8–1.8 mm wide), fewer and larger
+lobules (3–7, radius 0.25–0.4 R), bodies 5–16 mm with at most two broad lobes,
+LIDC-like grids (in-plane 0.55–0.95 mm, slices 1–3 mm), and another
+segmentation-noise model, ``threshold``: the lesion's voxels are blurred
+(Gaussian, 0.6–1.0 in-plane voxel, the same σ in mm across slices), Gaussian
+noise of 5–15 % of the contrast is added and the result is thresholded at
+40–60 % of the contrast (largest component, holes filled) — what a
+threshold or region-growing segmentation of a blurred, noisy scan gives: thin
+spicules thin out or break off, the boundary frays where the noise is.
+
 Measured (seed 0, 40 smooth + 40 spiculated, IBSI-like shape features from the
 masks — log volume, sphericity from the marching-cubes area, two PCA
 elongations, area/volume — standardised logistic regression, 10×5-fold CV):
@@ -63,6 +76,8 @@ from phantoms.shapes import (
 
 __all__ = [
     "CLASSES",
+    "COHORT_VARIANTS",
+    "NOISE_MODELS",
     "SAMPLINGS",
     "CohortCase",
     "CohortConfig",
@@ -75,6 +90,9 @@ __all__ = [
 
 CLASSES: tuple[str, ...] = ("smooth", "lobulated", "spiculated")
 """Lesion classes, in the order of their ``class_index``."""
+
+NOISE_MODELS: tuple[str, ...] = ("jitter", "threshold")
+"""Segmentation-noise models of :attr:`CohortConfig.noise_model`."""
 
 
 @dataclass(frozen=True)
@@ -111,6 +129,12 @@ class CohortConfig:
     jitter_wavelength: tuple[float, float] = (4.0, 10.0)
     jitter_waves: int = 12
     end_slice_probability: float = 0.25  # each of: remove / add, at each end
+    # "jitter": the smooth boundary displacement above; "threshold": the mask is
+    # the blurred, noisy voxel image thresholded (the jitter fields are unused).
+    noise_model: str = "jitter"
+    threshold_blur_voxels: tuple[float, float] = (0.6, 1.0)  # in-plane sigma
+    threshold_noise: tuple[float, float] = (0.05, 0.15)  # noise SD / contrast
+    threshold_level: tuple[float, float] = (0.4, 0.6)  # level / contrast
     # Synthetic image (arbitrary units, int16).
     background: tuple[float, float] = (30.0, 60.0)
     contrast: tuple[float, float] = (40.0, 100.0)
@@ -119,6 +143,32 @@ class CohortConfig:
     # Matched bodies: case n of every class shares body, pose and grid
     # (see the module notes before using it with cross-validation).
     paired: bool = False
+
+
+#: Named cohort configurations (``lesioncurv phantom cohort --variant NAME``).
+COHORT_VARIANTS: dict[str, CohortConfig] = {
+    "default": CohortConfig(),
+    "independent": CohortConfig(
+        radius=(5.0, 16.0),
+        axis_ratio=(0.6, 1.0),
+        broad_lobes=(0, 2),
+        broad_lobe_radius_rel=(0.5, 0.8),
+        broad_lobe_protrusion=(0.15, 0.4),
+        body_blend_rel=(0.15, 0.3),
+        lobules=(3, 7),
+        lobule_radius_rel=(0.25, 0.4),
+        lobule_protrusion=(0.35, 0.65),
+        lobule_blend_rel=(0.05, 0.1),
+        spicules=(2, 7),
+        spicule_length=(3.0, 10.0),
+        spicule_width=(0.8, 1.8),
+        spicule_blend=(0.2, 0.4),
+        in_plane_spacing=(0.55, 0.95),
+        slice_spacing=(1.0, 3.0),
+        end_slice_probability=0.1,
+        noise_model="threshold",
+    ),
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -463,6 +513,46 @@ def generate_case(
     )
 
 
+def _segmentation(
+    lesion: Shape,
+    spacing: np.ndarray,
+    offset: np.ndarray,
+    rng: np.random.Generator,
+    cfg: CohortConfig,
+) -> tuple[Mask, np.ndarray, dict[str, float]]:
+    """Return the rendered grid, the segmented voxels and the noise's drawn parameters.
+
+    ``jitter``: the lesion's boundary moved by a smooth random field, rendered,
+    largest component kept (the draws of the first cohorts, in their order).
+    ``threshold``: the noise-free lesion rendered, blurred, noise added,
+    thresholded, largest component kept and its holes filled.
+    """
+    if cfg.noise_model not in NOISE_MODELS:
+        raise ValueError(f"unknown noise_model {cfg.noise_model!r}; choose from {NOISE_MODELS}")
+    if cfg.noise_model == "jitter":
+        jitter_rms = float(_uniform(rng, cfg.jitter_rms_voxels)) * float(spacing[0])
+        jittered = Jittered.random(
+            lesion,
+            amplitude=jitter_rms,
+            wavelength=cfg.jitter_wavelength,
+            n_waves=cfg.jitter_waves,
+            rng=rng,
+        )
+        rendered = render_mask(jittered, spacing=spacing, offset=offset, margin=3)
+        return rendered, _largest_component(rendered.labels > 0), {"jitter_rms_mm": jitter_rms}
+    blur = float(_uniform(rng, cfg.threshold_blur_voxels))
+    noise = float(_uniform(rng, cfg.threshold_noise))
+    level = float(_uniform(rng, cfg.threshold_level))
+    rendered = render_mask(lesion, spacing=spacing, offset=offset, margin=4)
+    # the same blur in mm along every axis, as a scanner's point spread
+    sigma = blur * float(spacing[0]) / spacing
+    image = ndimage.gaussian_filter(rendered.labels.astype(np.float64), sigma=sigma)
+    image += rng.normal(0.0, noise, size=image.shape)
+    inside = ndimage.binary_fill_holes(_largest_component(image > level))
+    drawn = {"threshold_blur_mm": blur * float(spacing[0]), "threshold_noise": noise}
+    return rendered, inside, {**drawn, "threshold_level": level}
+
+
 def _segmented_case(
     lesion: Shape,
     case_id: str,
@@ -480,18 +570,9 @@ def _segmented_case(
     slice_thickness = round(float(_uniform(shared, cfg.slice_spacing)), 3)
     spacing = np.array([in_plane, in_plane, slice_thickness])
     offset = _uniform(shared, (0.0, 1.0), 3)
-    jitter_rms = float(_uniform(rng, cfg.jitter_rms_voxels)) * in_plane
-    jittered = Jittered.random(
-        lesion,
-        amplitude=jitter_rms,
-        wavelength=cfg.jitter_wavelength,
-        n_waves=cfg.jitter_waves,
-        rng=rng,
-    )
+    rendered, inside, noise = _segmentation(lesion, spacing, offset, rng, cfg)
     p = cfg.end_slice_probability
     changes = rng.choice([-1, 0, 1], size=2, p=[p, 1 - 2 * p, p])
-    rendered = render_mask(jittered, spacing=spacing, offset=offset, margin=3)
-    inside = _largest_component(rendered.labels > 0)
     inside, applied = _change_end_slices(inside, (int(changes[0]), int(changes[1])))
     image, image_params = _synthetic_image(inside, spacing, rng, cfg)
     mask = Mask(
@@ -502,7 +583,7 @@ def _segmented_case(
         image,
         {
             **_grid_columns(spacing, offset),
-            "jitter_rms_mm": jitter_rms,
+            **noise,
             "end_slice_low": applied[0],
             "end_slice_high": applied[1],
             "voxels": int(inside.sum()),

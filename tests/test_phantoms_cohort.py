@@ -201,3 +201,26 @@ def test_sampling_study_renders_one_noise_free_lesion_at_every_sampling(tmp_path
         volumes.append((mask.labels > 0).sum() * mask.voxel_volume)
     # Same analytic lesion: sampled volumes agree to a few per cent.
     assert max(volumes) / min(volumes) < 1.12
+
+
+def test_independent_variant_draws_other_distributions_and_thresholds(tmp_path):
+    from phantoms.cohort import COHORT_VARIANTS, NOISE_MODELS
+
+    independent = COHORT_VARIANTS["independent"]
+    assert COHORT_VARIANTS["default"] == CohortConfig()
+    assert independent.noise_model == "threshold" and independent.noise_model in NOISE_MODELS
+    # every margin distribution differs from the default's
+    for name in ("spicules", "spicule_length", "spicule_width", "lobules", "lobule_radius_rel"):
+        assert getattr(independent, name) != getattr(CohortConfig(), name), name
+    case = generate_case("spiculated", 1, seed=3, config=independent)
+    assert 2 <= case.params["n_spicules"] <= 7
+    assert 0.4 <= case.params["threshold_level"] <= 0.6
+    assert "jitter_rms_mm" not in case.params
+    inside = case.mask.labels > 0
+    assert inside.any() and not inside[0].any() and not inside[:, :, -1].any()
+    _, count = ndimage.label(inside, structure=np.ones((3, 3, 3)))
+    assert count == 1
+    again = generate_case("spiculated", 1, seed=3, config=independent)
+    np.testing.assert_array_equal(again.mask.labels, case.mask.labels)
+    with pytest.raises(ValueError, match="noise_model"):
+        generate_case("smooth", 0, config=replace(independent, noise_model="blur"))
