@@ -6,6 +6,8 @@ Pure functions over arrays. The entry points the row builder calls per lesion:
   IBSI morphological features, including ``r_eq`` and ``euler_characteristic``;
 - :func:`curvature_descriptors`: every curvature statistic, integral, class
   fraction, spectrum and the slice-axis alignment as one flat dict;
+- :func:`compact_descriptors`: the compact set (``compact_*``), margin
+  curvature and :func:`spicule_descriptors`;
 - :func:`shape_feature_names` and :func:`curvature_descriptor_names`: the
   ordered column names for a configuration, without computing anything
   (:func:`describe_curvature_columns` adds units and meanings).
@@ -21,6 +23,7 @@ from lesioncurv.descriptors.classes import (
     gaussian_sign_fractions,
     shape_index_fractions,
 )
+from lesioncurv.descriptors.compact import compact_columns, compact_descriptors
 from lesioncurv.descriptors.directions import (
     DEFAULT_ALIGNMENT_ANGLE_DEGREES,
     slice_axis_alignment,
@@ -60,6 +63,7 @@ from lesioncurv.descriptors.shape import (
     surface_shape_features,
 )
 from lesioncurv.descriptors.spectrum import SpectrumBins, area_histogram, bin_labels
+from lesioncurv.descriptors.spicules import spicule_descriptors
 from lesioncurv.descriptors.statistics import (
     DEFAULT_PERCENTILES,
     area_weighted_statistics,
@@ -91,6 +95,8 @@ __all__ = [
     "axis_lengths",
     "bending_energy",
     "bin_labels",
+    "compact_columns",
+    "compact_descriptors",
     "convex_hull_measures",
     "curvature_descriptor_names",
     "curvature_descriptors",
@@ -110,6 +116,7 @@ __all__ = [
     "shape_index_fractions",
     "slice_axis_alignment",
     "slice_axis_from_affine",
+    "spicule_descriptors",
     "surface_shape_features",
     "weighted_moments",
     "weighted_percentiles",

@@ -253,20 +253,25 @@ def _region_maxima(labels: np.ndarray, count: int, values: np.ndarray) -> np.nda
 
 #: Columns of :func:`spicule_descriptors`, in order (name, unit, meaning).
 SPICULE_COLUMNS: tuple[Column, ...] = (
-    Column("spicule_count", "1", "protrusions whose peak stands ≥ 2 × the height threshold"),
-    Column("spicule_area_fraction", "1", "area fraction of those protrusions"),
+    Column(
+        "spicule_count",
+        "1",
+        "spicules: connected regions above the threshold t whose peak stands ≥ 2t above the "
+        "heat-smoothed surface (t = max(0.05 R_eq, min_height_mm), scale 0.2 R_eq)",
+    ),
+    Column("spicule_area_fraction", "1", "area fraction of the spicules"),
     Column("spicule_height_mean_norm", "1", "mean peak height of the spicules ÷ R_eq (0: none)"),
     Column("spicule_tip_H_norm", "1", "mean over spicules of the largest H·R_eq (0: none)"),
+    Column("protrusion_fraction", "1", "area fraction more than t above the heat-smoothed surface"),
     Column(
-        "protrusion_fraction", "1", "area fraction higher than the threshold above the reference"
+        "indentation_fraction", "1", "area fraction more than t below the heat-smoothed surface"
     ),
     Column(
-        "indentation_fraction", "1", "area fraction deeper than the threshold below the reference"
+        "height_rms_norm", "1", "area-weighted RMS height over the heat-smoothed surface ÷ R_eq"
     ),
-    Column("height_rms_norm", "1", "area-weighted RMS height over the reference ÷ R_eq"),
-    Column("height_max_norm", "1", "largest height over the reference ÷ R_eq"),
-    Column("height_min_norm", "1", "deepest point below the reference ÷ R_eq (≤ 0)"),
-    Column("roughness", "1", "surface area ÷ the reference's area − 1"),
+    Column("height_max_norm", "1", "largest height over the heat-smoothed surface ÷ R_eq"),
+    Column("height_min_norm", "1", "deepest point below the heat-smoothed surface ÷ R_eq (≤ 0)"),
+    Column("roughness", "1", "surface area ÷ the heat-smoothed surface's area − 1"),
 )
 
 
