@@ -54,6 +54,7 @@ from lesioncurv.surface import COMPONENT_RULES, DEFAULT_SURFACE_MODE, SURFACE_MO
 __all__ = [
     "CURVATURE_METHODS",
     "DEFAULT_CONFIG",
+    "DESCRIPTOR_SETS",
     "MAX_FILE_BYTES",
     "MAX_NESTING",
     "ExtractionConfig",
@@ -62,6 +63,9 @@ __all__ = [
     "config_to_yaml",
     "load_config",
 ]
+
+#: Descriptor sets a row can hold (``descriptor_set``): every group, or the compact one.
+DESCRIPTOR_SETS: tuple[str, ...] = ("full", "compact")
 
 #: Curvature method families a row can describe (docs/methods.md; the
 #: triangular family holds both the paper's H and G).
@@ -206,6 +210,19 @@ class ExtractionConfig(Options, Mapping[str, Any]):
         "the smallest voxel spacing, before the image is refused (a relative spacing "
         "difference d moves an n-voxel axis's far corner by about n·d voxels)",
         minimum=0.0,
+    )
+    descriptor_set: str = choice(
+        "full",
+        DESCRIPTOR_SETS,
+        "full: the compact_* group and every surface's full descriptor groups (~800 columns "
+        "each); compact: the shape features and the compact_* group only (a few dozen "
+        "size-normalised, reproducible columns, docs/features.md)",
+    )
+    spicule_surface: str = choice(
+        "sdf",
+        tuple(SURFACE_MODES),
+        "surface mode (default options) of the compact group's spicule columns; sdf keeps "
+        "thin protrusions and interpolates between slices without smoothing",
     )
     # section() returns a dataclasses.field with a default_factory (no shared default).
     curvature: CurvatureOptions = section(CurvatureOptions, "curvature options")  # noqa: RUF009

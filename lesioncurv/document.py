@@ -19,12 +19,14 @@ import argparse
 import csv
 import math
 import sys
+import textwrap
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from lesioncurv.descriptors.classes import DEFAULT_FLAT_TOLERANCE, SHAPE_INDEX_CLASSES
 from lesioncurv.descriptors.columns import Column
+from lesioncurv.descriptors.compact import COMPACT_PREFIX
 from lesioncurv.descriptors.directions import DEFAULT_ALIGNMENT_ANGLE_DEGREES
 from lesioncurv.descriptors.per_lesion import (
     DEFAULT_METHODS,
@@ -72,25 +74,48 @@ def read_icc(path: Path = ICC_PATH) -> dict[str, float]:
         return {row["column"]: float(row["icc"]) for row in csv.DictReader(handle)}
 
 
-def _icc_cell(name: str, icc: Mapping[str, float]) -> str:
+LIDC_ICC_PATH = _REPOSITORY / "docs" / "lidc_icc.csv"
+#: Inter-reader ICC(1) from which a column counts as reproducible across readers
+#: ("good" reliability, Koo & Li 2016; the compact set's target).
+LIDC_ICC_THRESHOLD = 0.75
+
+
+def _icc_cell(name: str, icc: Mapping[str, float], threshold: float = ICC_THRESHOLD) -> str:
     value = icc.get(name)
     if value is None or math.isnan(value):
         return "—"
-    return f"**{value:.2f}** ✓" if value >= ICC_THRESHOLD else f"{value:.2f}"
+    return f"**{value:.2f}** ✓" if value >= threshold else f"{value:.2f}"
 
 
-def _table(
-    rows: Sequence[tuple[str, str, str]], icc: Mapping[str, float] | None = None
-) -> list[str]:
+@dataclass(frozen=True)
+class _Reproducibility:
+    """The two ICC studies: samplings of analytic lesions, and LIDC-IDRI readers."""
+
+    sampling: Mapping[str, float]
+    readers: Mapping[str, float]
+
+    @classmethod
+    def read(cls) -> _Reproducibility:
+        return cls(sampling=read_icc(ICC_PATH), readers=read_icc(LIDC_ICC_PATH))
+
+    def cells(self, name: str) -> str:
+        sampling = _icc_cell(name, self.sampling)
+        return f"{sampling} | {_icc_cell(name, self.readers, LIDC_ICC_THRESHOLD)}"
+
+
+def _table(rows: Sequence[tuple[str, str, str]], icc: _Reproducibility | None = None) -> list[str]:
     if icc is None:
         lines = ["| column | unit | meaning |", "|---|---|---|"]
         lines += [
             f"| `{name}` | {_escape(unit)} | {_escape(meaning)} |" for name, unit, meaning in rows
         ]
         return lines
-    lines = ["| column | unit | meaning | ICC(3,1) |", "|---|---|---|---|"]
+    lines = [
+        "| column | unit | meaning | ICC(3,1) sampling | ICC(1) LIDC readers |",
+        "|---|---|---|---|---|",
+    ]
     lines += [
-        f"| `{name}` | {_escape(unit)} | {_escape(meaning)} | {_icc_cell(name, icc)} |"
+        f"| `{name}` | {_escape(unit)} | {_escape(meaning)} | {icc.cells(name)} |"
         for name, unit, meaning in rows
     ]
     return lines
@@ -103,17 +128,20 @@ class _ColumnGroups:
     all: list[Column]
     identity: list[Column]
     shape: list[Column]
+    compact: list[Column]
     curvature: list[Column]
 
     @classmethod
     def of(cls, columns: list[Column]) -> _ColumnGroups:
         identity = set(IDENTITY_COLUMNS) | set(TIMING_COLUMNS) | set(DIAGNOSTICS_COLUMNS)
+        grouped = (SHAPE_PREFIX, COMPACT_PREFIX)
         return cls(
             all=columns,
             identity=[c for c in columns if c.name in identity],
             shape=[c for c in columns if c.name.startswith(SHAPE_PREFIX)],
+            compact=[c for c in columns if c.name.startswith(COMPACT_PREFIX)],
             curvature=[
-                c for c in columns if c.name not in identity and not c.name.startswith(SHAPE_PREFIX)
+                c for c in columns if c.name not in identity and not c.name.startswith(grouped)
             ],
         )
 
@@ -121,15 +149,17 @@ class _ColumnGroups:
 def features_markdown() -> str:
     """Return the text of ``docs/features.md`` for the default configuration."""
     groups = _ColumnGroups.of(describe_row_columns())
-    icc = read_icc()
+    icc = _Reproducibility.read()
     out = _introduction(groups)
-    out += _reproducibility(groups, icc)
+    out += _reproducibility(groups, icc.sampling) + _reader_reproducibility(groups, icc.readers)
     out += _CONVENTIONS + _MISSING_VALUES + _default_configuration()
     out += _methods_and_quantities()
     out += ["", "## Identity, provenance and timing", ""]
     out += _table([(c.name, c.unit, c.meaning) for c in groups.identity])
     out += ["", "## Shape features (IBSI)", ""]
     out += _table([(c.name, c.unit, c.meaning) for c in groups.shape], icc)
+    out += _COMPACT
+    out += _table([(c.name, c.unit, c.meaning) for c in groups.compact], icc)
     out += ["", f"## Curvature descriptors of the default `{DEFAULT_SURFACE_MODE}` surface", ""]
     out += _table([(c.name, c.unit, c.meaning) for c in groups.curvature], icc)
     out.append("")
@@ -147,7 +177,8 @@ def _introduction(groups: _ColumnGroups) -> list[str]:
         f"the **default configuration** ({len(groups.all)} in all): {len(groups.identity)}",
         "identity, timing and provenance (`diagnostics_*`) columns,",
         f"{len(groups.shape)} IBSI shape features (`shape_*`,",
-        "always from the `raw` surface, IBSI's mesh recipe) and",
+        "always from the `raw` surface, IBSI's mesh recipe),",
+        f"the {len(groups.compact)} columns of the compact descriptor set (`compact_*`) and",
         f"{len(groups.curvature)} columns per configured surface, prefixed by the",
         f"surface's name (`{DEFAULT_SURFACE_MODE}_` by default; a multi-scale configuration",
         "repeats them under each surface's name).",
@@ -163,17 +194,60 @@ def _reproducibility(groups: _ColumnGroups, icc: Mapping[str, float]) -> list[st
         "",
         "## Reproducibility (ICC)",
         "",
-        "The ICC(3,1) column gives each descriptor's intraclass correlation across",
+        "The ICC(3,1) sampling column gives each descriptor's intraclass correlation across",
         "samplings of the same analytic lesions (1 mm isotropic, 0.5×0.5×3 mm and",
         "0.8×0.8×5 mm, three poses each; 9 lesions), from `docs/icc.csv`, written by",
         "`python benchmarks/reproducibility_icc.py` (see `docs/reproducibility.md`).",
         f"Descriptors with ICC ≥ {ICC_THRESHOLD:g} — the usual radiomics selection",
         f"threshold — are marked ✓: {len(marked)} of the default row's",
-        f"{len(groups.shape) + len(groups.curvature)} shape and curvature columns.",
+        f"{len(groups.shape) + len(groups.compact) + len(groups.curvature)} shape and curvature "
+        "columns.",
         "— means not measured or undefined (a constant column). The study ran with",
         "the default `weighting: area`.",
     ]
 
+
+def _reader_reproducibility(groups: _ColumnGroups, readers: Mapping[str, float]) -> list[str]:
+    def good(columns: list[Column]) -> str:
+        count = sum(readers.get(c.name, 0.0) >= LIDC_ICC_THRESHOLD for c in columns)
+        return f"{count} of {len(columns)}"
+
+    text = (
+        "The ICC(1) LIDC column is the inter-reader reproducibility on real nodules: the "
+        "one-way random-effects ICC(1) of each column across the LIDC-IDRI readers' masks of "
+        "the same nodule (development patients 0001–0500, nodules with at least three "
+        "readers; readers are anonymous there, so no two-way model fits), from "
+        "`docs/lidc_icc.csv`, written by `python benchmarks/lidc_icc.py` (see `docs/lidc.md`). "
+        f"Columns with ICC(1) ≥ {LIDC_ICC_THRESHOLD:g} are marked ✓: "
+        f"{good([*groups.shape, *groups.compact, *groups.curvature])} shape and curvature "
+        f"columns, {good(groups.shape)} IBSI shape features and {good(groups.compact)} "
+        "compact columns."
+    )
+    return ["", *textwrap.wrap(text, 88, break_on_hyphens=False)]
+
+
+_COMPACT = [
+    "",
+    "## Compact descriptor set (`compact_*`)",
+    "",
+    "A few dozen interpretable, size-normalised columns for studies too small for the",
+    "full groups (`lesioncurv.descriptors.compact`), chosen on the LIDC-IDRI development",
+    "patients for their inter-reader reproducibility and on the synthetic cohorts for what",
+    "they separate. They are in every row; `descriptor_set: compact` in the configuration",
+    "gives rows of the identity, provenance, `shape_*` and `compact_*` columns only.",
+    "",
+    "- *Margin curvature*: triangular-method statistics and classes on the first",
+    "  configured surface, each equal to that surface's column of the same name",
+    "  (`compact_H_norm_sd` is `<surface>_triangular_H_norm_sd`).",
+    "- *Spicules*: measured on the `spicule_surface` (default `sdf`: the mask",
+    "  interpolated between slices, not smoothed, so thin protrusions stay) against a",
+    "  heat-smoothed copy of that surface (one implicit cotangent heat step of",
+    "  scale 0.2·R_eq, each piece's centroid and volume restored): heights along the",
+    "  surface normal, protrusions and notches beyond t = max(0.05·R_eq, half the",
+    "  smallest voxel spacing), spicules = connected protrusions whose peak reaches 2t",
+    "  (`lesioncurv.descriptors.spicules`).",
+    "",
+]
 
 _CONVENTIONS = [
     "",

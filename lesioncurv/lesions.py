@@ -20,19 +20,26 @@ import numpy as np
 from lesioncurv.curvature import curvatures
 from lesioncurv.descriptors import DescriptorOptions, engine_methods
 from lesioncurv.read import Mask
-from lesioncurv.surface import Surface, surface_from_mask
+from lesioncurv.surface import SURFACE_MODES, Surface, surface_from_mask
 
 __all__ = [
+    "COMPACT_METHOD",
     "SHAPE_MODE",
+    "SPICULE_SURFACE_NAME",
     "LesionResult",
     "NamedSurface",
     "configured_curvatures",
     "configured_surfaces",
     "curvature_methods",
+    "lesion_surface_groups",
     "lesion_surfaces",
 ]
 
 SHAPE_MODE = "raw"  # IBSI's mesh recipe: marching cubes at 0.5 of the binary mask
+#: The curvature method of the ``compact_*`` group (first surface and spicule surface).
+COMPACT_METHOD = "triangular"
+#: Name of :attr:`LesionResult.spicules`.
+SPICULE_SURFACE_NAME = "spicules"
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,6 +80,11 @@ class LesionResult:
         mode is ``raw`` without options is ``raw`` itself, not a second mesh.
     row : dict
         The lesion's row, columns in the order of :func:`lesioncurv.rows.row_columns`.
+    spicules : NamedSurface or None
+        The surface of the row's ``compact_*`` spicule columns (the configuration's
+        ``spicule_surface`` mode, named ``spicules``) with its triangular
+        curvature; it is ``raw`` or a configured surface when one has that mode
+        with its default options.
     """
 
     label: int
@@ -80,6 +92,7 @@ class LesionResult:
     raw: Surface
     surfaces: tuple[NamedSurface, ...]
     row: dict[str, Any]
+    spicules: NamedSurface | None = None
 
     def surface(self, name: str) -> NamedSurface:
         """Return the configured surface called ``name``.
@@ -96,9 +109,15 @@ class LesionResult:
 
 
 def curvature_methods(config: Mapping[str, Any]) -> list[str]:
-    """Return the :func:`~lesioncurv.curvatures` methods a configuration's descriptors need."""
+    """Return the :func:`~lesioncurv.curvatures` methods a configuration's descriptors need.
+
+    The ``compact_*`` group reads the first surface's triangular fields, so
+    ``triangular`` is always among them (and alone with ``descriptor_set: compact``).
+    """
+    if config.get("descriptor_set", "full") == "compact":
+        return [COMPACT_METHOD]
     descriptors = {key: config[key] for key in DescriptorOptions.option_keys()}
-    return engine_methods(DescriptorOptions.from_mapping(descriptors))
+    return sorted({*engine_methods(DescriptorOptions.from_mapping(descriptors)), COMPACT_METHOD})
 
 
 def configured_surfaces(
@@ -139,6 +158,84 @@ def _lesion_key(surface: Surface) -> tuple[int, int]:
     return (surface.label, surface.component)
 
 
+def _meshed_surfaces(
+    mask: Mask, labels: list[int] | None, config: Mapping[str, Any], raw_surfaces: list[Surface]
+) -> list[tuple[Mapping[str, Any], dict[tuple[int, int], Surface]]]:
+    """Return each configured surface entry with its meshes by lesion (raw reused)."""
+    meshed: list[tuple[Mapping[str, Any], dict[tuple[int, int], Surface]]] = []
+    for entry in config["surfaces"]:
+        if entry["mode"] == SHAPE_MODE and not entry["options"]:
+            found = raw_surfaces
+        else:
+            found = configured_surfaces(mask, labels, config, entry["mode"], entry["options"])
+        meshed.append((entry, {_lesion_key(surface): surface for surface in found}))
+    return meshed
+
+
+def _spicule_meshes(
+    mask: Mask,
+    labels: list[int] | None,
+    config: Mapping[str, Any],
+    raw_surfaces: list[Surface],
+    meshed: list[tuple[Mapping[str, Any], dict[tuple[int, int], Surface]]],
+) -> tuple[dict[tuple[int, int], Surface], int | None]:
+    """Return the spicule surface's meshes by lesion and the index of the configured
+    surface they are (None: meshed for it, or ``raw``)."""
+    mode = config["spicule_surface"]
+    defaults = SURFACE_MODES[mode].options().to_mapping()
+    for index, (entry, by_key) in enumerate(meshed):
+        if entry["mode"] == mode and dict(entry["options"]) == defaults:
+            return by_key, index
+    if mode == SHAPE_MODE:
+        return {_lesion_key(surface): surface for surface in raw_surfaces}, None
+    found = configured_surfaces(mask, labels, config, mode, {})
+    return {_lesion_key(surface): surface for surface in found}, None
+
+
+def _named_surfaces(
+    raw: Surface,
+    meshed: list[tuple[Mapping[str, Any], dict[tuple[int, int], Surface]]],
+    config: Mapping[str, Any],
+    methods: list[str],
+) -> tuple[NamedSurface, ...]:
+    named = []
+    for entry, by_key in meshed:
+        surface = by_key.get(_lesion_key(raw))
+        fields = {} if surface is None else configured_curvatures(surface, config, methods=methods)
+        named.append(NamedSurface(entry["name"], entry["mode"], surface, fields))
+    return tuple(named)
+
+
+def lesion_surface_groups(
+    mask: Mask, labels: list[int] | None, config: Mapping[str, Any], *, spicules: bool = True
+) -> Iterator[tuple[Surface, tuple[NamedSurface, ...], NamedSurface | None]]:
+    """Yield ``(raw surface, named surfaces, spicule surface)`` of each lesion.
+
+    As :func:`lesion_surfaces`, with the spicule surface
+    (:attr:`LesionResult.spicules`, its triangular fields computed) third:
+    None when ``spicules`` is false or its mode lost the lesion.
+    """
+    raw_surfaces = configured_surfaces(mask, labels, config, SHAPE_MODE, {})
+    meshed = _meshed_surfaces(mask, labels, config, raw_surfaces)
+    spicule_meshes: dict[tuple[int, int], Surface] = {}
+    shared = None
+    if spicules:
+        spicule_meshes, shared = _spicule_meshes(mask, labels, config, raw_surfaces, meshed)
+    methods = curvature_methods(config)
+    for raw in raw_surfaces:
+        named = _named_surfaces(raw, meshed, config, methods)
+        surface = spicule_meshes.get(_lesion_key(raw))
+        found = None
+        if surface is not None:
+            fields = (
+                named[shared].fields
+                if shared is not None
+                else configured_curvatures(surface, config, methods=[COMPACT_METHOD])
+            )
+            found = NamedSurface(SPICULE_SURFACE_NAME, config["spicule_surface"], surface, fields)
+        yield raw, named, found
+
+
 def lesion_surfaces(
     mask: Mask, labels: list[int] | None, config: Mapping[str, Any]
 ) -> Iterator[tuple[Surface, tuple[NamedSurface, ...]]]:
@@ -149,21 +246,5 @@ def lesion_surfaces(
     curvatures are computed when it is yielded, so a caller that keeps only
     rows holds one lesion's fields at a time.
     """
-    raw_surfaces = configured_surfaces(mask, labels, config, SHAPE_MODE, {})
-    meshed: list[tuple[Mapping[str, Any], dict[tuple[int, int], Surface]]] = []
-    for entry in config["surfaces"]:
-        if entry["mode"] == SHAPE_MODE and not entry["options"]:
-            found = raw_surfaces
-        else:
-            found = configured_surfaces(mask, labels, config, entry["mode"], entry["options"])
-        meshed.append((entry, {_lesion_key(surface): surface for surface in found}))
-    methods = curvature_methods(config)
-    for raw in raw_surfaces:
-        named = []
-        for entry, by_key in meshed:
-            surface = by_key.get(_lesion_key(raw))
-            fields = (
-                {} if surface is None else configured_curvatures(surface, config, methods=methods)
-            )
-            named.append(NamedSurface(entry["name"], entry["mode"], surface, fields))
-        yield raw, tuple(named)
+    for raw, named, _ in lesion_surface_groups(mask, labels, config, spicules=False):
+        yield raw, named

@@ -29,6 +29,7 @@ from lesioncurv.descriptors import (
     slice_axis_from_affine,
     surface_shape_features,
 )
+from lesioncurv.descriptors.compact import SpiculeSurface, compact_columns, compact_descriptors
 from lesioncurv.diagnostics import (
     DATETIME_COLUMN,
     DIAGNOSTIC_COLUMNS,
@@ -43,7 +44,7 @@ from lesioncurv.lesions import (
     NamedSurface,
     configured_curvatures,
     configured_surfaces,
-    lesion_surfaces,
+    lesion_surface_groups,
 )
 from lesioncurv.mesh import euler_characteristic
 from lesioncurv.read import Mask, check_same_geometry, read_mask
@@ -123,9 +124,11 @@ def describe_row_columns(config: Mapping[str, Any] | str | Path | None = None) -
     Identity columns, then the timing columns (``elapsed_s``,
     ``diagnostics_datetime_utc``), the provenance columns
     (:data:`DIAGNOSTICS_COLUMNS`), then the IBSI shape features
-    (``shape_*``, always from the ``raw`` surface, IBSI's recipe), then for
-    every configured surface its mesh counts and curvature descriptors, each
-    prefixed by the surface's name (``sdf_gauss_detail_triangular_H_mean``, ...).
+    (``shape_*``, always from the ``raw`` surface, IBSI's recipe), the compact
+    group (``compact_*``, :mod:`lesioncurv.descriptors.compact`), then — with
+    ``descriptor_set: full``, the default — for every configured surface its
+    mesh counts and curvature descriptors, each prefixed by the surface's name
+    (``sdf_gauss_detail_triangular_H_mean``, ...).
     """
     config = load_config(config)
     columns = [*_IDENTITY, *_TIMING, *DIAGNOSTIC_COLUMNS]
@@ -133,6 +136,9 @@ def describe_row_columns(config: Mapping[str, Any] | str | Path | None = None) -
         Column(f"{SHAPE_PREFIX}{feature.name}", feature.unit, feature.meaning)
         for feature in SHAPE_FEATURES
     ]
+    columns += compact_columns(flat_tolerance=config["flat_tolerance"])
+    if config["descriptor_set"] == "compact":
+        return columns
     for surface in config["surfaces"]:
         name = surface["name"]
         columns += _surface_columns(name, surface["mode"])
@@ -213,6 +219,40 @@ def _surface_cells(
     return cells, "; ".join(f"{name}: {note}" for note in notes)
 
 
+def _compact_cells(
+    raw: Surface,
+    first: NamedSurface,
+    spicules: NamedSurface | None,
+    config: ExtractionConfig,
+    *,
+    r_eq: float,
+) -> tuple[dict[str, float], list[str]]:
+    """Return the ``compact_*`` columns and warnings about them."""
+    warnings = []
+    fields = first.fields if first.surface is not None else None
+    if fields is None and config["descriptor_set"] == "compact":
+        warnings.append(f"compact: {first.name} gave no surface; its columns are NaN")
+    spicule_surface = None
+    if spicules is not None and spicules.surface is not None:
+        spicule_surface = SpiculeSurface(
+            spicules.surface.vertices, spicules.surface.faces, spicules.fields["H_triangular"]
+        )
+    else:
+        warnings.append(
+            f"compact: the {config['spicule_surface']} mode gave no spicule surface; "
+            "its columns are NaN"
+        )
+    cells = compact_descriptors(
+        fields,
+        spicule_surface,
+        r_eq=r_eq,
+        # the staircase a voxel grid leaves is half a voxel high: not a spicule
+        min_height_mm=0.5 * float(np.min(raw.spacing)),
+        flat_tolerance=config["flat_tolerance"],
+    )
+    return cells, warnings
+
+
 def _lesion_row(
     raw: Surface,
     surfaces: tuple[NamedSurface, ...],
@@ -221,6 +261,7 @@ def _lesion_row(
     case_id: str,
     image: str,
     started: float,
+    spicules: NamedSurface | None = None,
 ) -> dict[str, Any]:
     row = _identity_cells(raw, config, case_id=case_id, image=image)
     warnings: list[str] = []
@@ -229,6 +270,11 @@ def _lesion_row(
     shape = surface_shape_features(raw, prefix=SHAPE_PREFIX)
     row.update(shape)
     r_eq = shape[f"{SHAPE_PREFIX}r_eq"]
+    compact, notes = _compact_cells(raw, surfaces[0], spicules, config, r_eq=r_eq)
+    row.update(compact)
+    warnings += notes
+    if config["descriptor_set"] == "compact":
+        surfaces = ()
     for named in surfaces:
         cells, warning = _surface_cells(named, config.descriptors, r_eq=r_eq)
         row.update(cells)
@@ -314,13 +360,19 @@ def _lesion_results(mask: Any, keywords: LesionKeywords, function: str) -> Itera
         _check_label_count(mask, config["max_labels"])
     columns = row_columns(config)
     shared = mask_diagnostics(source, mask, config)
-    for raw, surfaces in lesion_surfaces(mask, labels, config):
+    for raw, surfaces, spicules in lesion_surface_groups(mask, labels, config):
         provenance = {**shared, **lesion_diagnostics(raw, mask)}
         if provenance["diagnostics_lesion_voxels"] < config["min_voxels"]:
             row = _skipped_row(raw, config, columns, case_id=case_id, image=image_name)
         else:
             row = _lesion_row(
-                raw, surfaces, config, case_id=case_id, image=image_name, started=started
+                raw,
+                surfaces,
+                config,
+                case_id=case_id,
+                image=image_name,
+                started=started,
+                spicules=spicules,
             )
         row.update(provenance)
         row["elapsed_s"] = round(time.perf_counter() - started, 6)
@@ -334,6 +386,7 @@ def _lesion_results(mask: Any, keywords: LesionKeywords, function: str) -> Itera
             raw=raw,
             surfaces=surfaces,
             row={column: row[column] for column in columns},
+            spicules=spicules,
         )
         started = time.perf_counter()
 

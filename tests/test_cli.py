@@ -122,10 +122,11 @@ def test_mesh_meshes_and_computes_once(tmp_path, monkeypatch):
 
     calls = count_pipeline_calls(monkeypatch)
     assert main(["mesh", str(IBSI_MASK), "-o", str(tmp_path / "default.vtk")]) == 0
-    # raw (for the row's shape features) and the configured mode; one field set
-    assert calls == {"surface_from_mask": 2, "curvatures": 1}
-    assert main(["mesh", str(IBSI_MASK), "--mode", "raw", "-o", str(tmp_path / "raw.vtk")]) == 0
+    # raw (for the row's shape features), the configured mode and the compact group's
+    # spicule surface (sdf); one field set per surface
     assert calls == {"surface_from_mask": 3, "curvatures": 2}
+    assert main(["mesh", str(IBSI_MASK), "--mode", "raw", "-o", str(tmp_path / "raw.vtk")]) == 0
+    assert calls == {"surface_from_mask": 5, "curvatures": 4}
 
 
 def test_mesh_with_several_labels_asks_for_one(tmp_path, capsys):

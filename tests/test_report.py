@@ -99,8 +99,9 @@ def test_several_lesions_draw_the_largest_and_list_all(tmp_path: Path) -> None:
 def test_lesion_report_shows_the_rows_own_surface_and_fields(monkeypatch) -> None:
     calls = count_pipeline_calls(monkeypatch)
     data = lesion_report_data(PHANTOM.parent / "two_lesions.nii.gz")
-    # raw and the default mode meshed once each; one field set per lesion: nothing redone
-    assert calls == {"surface_from_mask": 2, "curvatures": 2}
+    # raw, the default mode and the compact group's spicule surface (sdf) meshed once
+    # each; one field set per lesion and surface: nothing redone
+    assert calls == {"surface_from_mask": 3, "curvatures": 2 * 2}
     rows = extract(PHANTOM.parent / "two_lesions.nii.gz")
     drop = set(TIMING_COLUMNS)
     assert [{k: v for k, v in r.items() if k not in drop} for r in data.rows] == [

@@ -267,11 +267,16 @@ def test_describe_lesions_holds_the_surfaces_and_fields_of_extracts_rows():
 def test_each_mesh_and_field_is_computed_once(monkeypatch):
     calls = count_pipeline_calls(monkeypatch)
     lesions = describe_lesions(_two_blobs(), config=TWO_SURFACES)
-    # one mask-wide meshing per mode (fine reuses raw), one field set per lesion and surface
-    assert calls == {"surface_from_mask": 2, "curvatures": 2 * 2}
+    # one mask-wide meshing per mode (fine reuses raw; the compact group's spicule
+    # surface, sdf, is a third), one field set per lesion and surface
+    assert calls == {"surface_from_mask": 3, "curvatures": 2 * 3}
     assert len(lesions) == 2
     extract(_two_blobs(), config=TWO_SURFACES)
-    assert calls == {"surface_from_mask": 4, "curvatures": 8}
+    assert calls == {"surface_from_mask": 6, "curvatures": 12}
+    # a spicule surface of a configured surface's mode is that surface
+    calls.clear()
+    describe_lesions(_two_blobs(), config={**TWO_SURFACES, "spicule_surface": "raw"})
+    assert calls == {"surface_from_mask": 2, "curvatures": 2 * 2}
 
 
 def test_a_surface_mode_that_loses_a_lesion_gives_none_and_nan_columns(monkeypatch):
