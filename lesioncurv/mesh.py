@@ -23,6 +23,7 @@ from lesioncurv.errors import MeshError
 __all__ = [
     "check_edges",
     "components",
+    "corner_index_type",
     "edge_face_counts",
     "euler_characteristic",
     "face_areas",
@@ -31,6 +32,7 @@ __all__ = [
     "face_volumes",
     "signed_volume",
     "sort_corners",
+    "sort_corners_into",
     "surface_area",
     "validate_mesh",
 ]
@@ -249,19 +251,40 @@ def sort_corners(faces: ArrayLike, n_vertices: int) -> tuple[np.ndarray, np.ndar
     ahead, behind : (3m,) ndarray of int32 or int64
     """
     f = np.ascontiguousarray(faces, dtype=np.intp).reshape(-1, 3)
-    n = int(n_vertices)
-    small = n < np.iinfo(np.int32).max and 3 * f.shape[0] < np.iinfo(np.int32).max
-    # int32 slots where they fit: half the memory traffic
-    ahead = np.empty(3 * f.shape[0], dtype=np.int32 if small else np.int64)
+    ahead = np.empty(3 * f.shape[0], dtype=corner_index_type(f.shape[0], int(n_vertices)))
     behind = np.empty_like(ahead)
-    return _sort_corners(f, n, ahead, behind), ahead, behind
+    return sort_corners_into(f, int(n_vertices), ahead, behind), ahead, behind
+
+
+def corner_index_type(n_faces: int, n_vertices: int) -> type[np.signedinteger]:
+    """Return the dtype of corner slots of a mesh: int32 where every index fits (half the
+    memory traffic), else int64."""
+    small = n_vertices < np.iinfo(np.int32).max and 3 * n_faces < np.iinfo(np.int32).max
+    return np.int32 if small else np.int64
+
+
+def sort_corners_into(
+    faces: np.ndarray,
+    n_vertices: int,
+    ahead: np.ndarray,
+    behind: np.ndarray,
+    corner: np.ndarray | None = None,
+) -> np.ndarray:
+    """Return ``start`` of :func:`sort_corners`, filling the caller's (3m,) ``ahead``,
+    ``behind`` and, if given, ``corner`` (each slot's corner index 3t + k).
+
+    ``faces`` must be C-contiguous intp (m, 3); the three slot arrays of the
+    :func:`corner_index_type` (the curvature engine passes its scratch arrays).
+    """
+    # no corner indices: an empty slot array of the same type (the same compiled sort)
+    return _sort_corners(faces, n_vertices, ahead, behind, ahead[:0] if corner is None else corner)
 
 
 @njit(cache=True, nogil=True)
-def _sort_corners(faces, n, ahead, behind):  # pragma: no cover - compiled
+def _sort_corners(faces, n, ahead, behind, corner):  # pragma: no cover - compiled
     """Counting sort of the corners by vertex, stable in face order: returns ``start``
     (n + 1,) and fills ``ahead``/``behind`` (3m,) with each corner's next and previous
-    vertex in its face."""
+    vertex in its face and, unless it is empty, ``corner`` with its index 3t + k."""
     start = np.zeros(n + 1, dtype=np.int64)
     for t in range(faces.shape[0]):
         for k in range(3):
@@ -269,12 +292,15 @@ def _sort_corners(faces, n, ahead, behind):  # pragma: no cover - compiled
     for p in range(n):
         start[p + 1] += start[p]
     fill = start[:-1].copy()
+    indices = corner.shape[0] > 0
     for t in range(faces.shape[0]):
         for k in range(3):
             p = faces[t, k]
             slot = fill[p]
             ahead[slot] = faces[t, (k + 1) % 3]
             behind[slot] = faces[t, (k + 2) % 3]
+            if indices:
+                corner[slot] = 3 * t + k
             fill[p] = slot + 1
     return start
 

@@ -6,9 +6,10 @@ Two kinds of pass:
   corners, compute the per-face quantities and scatter per-corner
   contributions into a packed per-vertex accumulator ``acc`` (n, channels);
 - *vertex passes* run over the vertices and gather each vertex's corners
-  through the corner adjacency of :func:`fill_corners` (a counting sort,
-  stable in face order), so each vertex writes only its own outputs and its
-  corners are visited in the same order as a face pass would scatter them.
+  through the corner adjacency of :func:`lesioncurv.mesh.sort_corners_into`
+  (a counting sort, stable in face order), so each vertex writes only its own
+  outputs and its corners are visited in the same order as a face pass would
+  scatter them.
 
 The formulas are those of ``docs/methods.md``; the corner convention is the
 one of :mod:`lesioncurv.curvature.geometry` (``E_k = x_{k+2} − x_{k+1}``, the
@@ -197,34 +198,31 @@ def corner_dots(V, F):
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
 def normalise(vectors, fallback, lo, hi, out):
     """Write the unit rows lo:hi of ``vectors`` (n, 3) to ``out``; a zero row takes
-    ``fallback``'s row (zero stays zero).
+    ``fallback``'s row (zero stays zero). Return whether some row lo:hi of ``vectors``
+    has length zero.
 
-    ``fallback`` may have zero rows, then zero rows stay zero; use
-    :func:`has_zero_rows` first to build it only when needed."""
+    ``fallback`` may have no rows (or zero rows): then zero rows stay zero, and
+    the caller builds a fallback and normalises again only when one was found
+    (rare: faces that cancel, or no face)."""
+    found_zero = False
     for p in range(lo, hi):
         x = vectors[p, 0]
         y = vectors[p, 1]
         z = vectors[p, 2]
         length = math.sqrt(x * x + y * y + z * z)
-        if length == 0.0 and fallback.shape[0] > 0:
-            x = fallback[p, 0]
-            y = fallback[p, 1]
-            z = fallback[p, 2]
-            length = math.sqrt(x * x + y * y + z * z)
+        if length == 0.0:
+            found_zero = True
+            if fallback.shape[0] > 0:
+                x = fallback[p, 0]
+                y = fallback[p, 1]
+                z = fallback[p, 2]
+                length = math.sqrt(x * x + y * y + z * z)
         if length == 0.0:
             length = 1.0
         out[p, 0] = x / length
         out[p, 1] = y / length
         out[p, 2] = z / length
-
-
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def has_zero_rows(vectors):
-    """True if some row of ``vectors`` (n, 3) is exactly zero."""
-    for p in range(vectors.shape[0]):
-        if vectors[p, 0] == 0.0 and vectors[p, 1] == 0.0 and vectors[p, 2] == 0.0:
-            return True
-    return False
+    return found_zero
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
@@ -508,32 +506,6 @@ def face_and_vertex_curvatures(
         )  # fmt: skip
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def count_corners(F, lo, hi, counts):
-    """Add the number of corners of faces lo:hi at each vertex p to ``counts[p + 1]``."""
-    for t in range(lo, hi):
-        for k in range(3):
-            counts[F[t, k] + 1] += 1
-
-
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def fill_corners(F, lo, hi, fill, corner, dest, source):
-    """Place the corners of faces lo:hi in their vertices' slots (counting sort, stable in
-    face order): corner ``c = 3t + k`` sits at vertex ``F[t, k]`` and its half-edge
-    runs to ``dest = F[t, (k + 1) % 3]`` and the face's half-edge into it comes from
-    ``source = F[t, (k + 2) % 3]``; ``fill[p]`` is the next free slot of vertex p
-    (advanced in place). The corners of vertex p end up in face order in its slots, so a
-    vertex pass visits them in the order a face pass scatters them."""
-    for t in range(lo, hi):
-        for k in range(3):
-            p = F[t, k]
-            j = fill[p]
-            fill[p] += 1
-            corner[j] = 3 * t + k
-            dest[j] = F[t, (k + 1) % 3]
-            source[j] = F[t, (k + 2) % 3]
-
-
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _half_angle(c2, s2):
     """Unit (x, y) at half the angle of (c2, s2): the direction of (|·| + c2, s2) (sign-free
@@ -714,20 +686,3 @@ def dihedral_sums(start, lo, hi, beta, length, out):
         for j in range(start[p], start[p + 1]):
             total += length[j - base] * beta[j - base]
         out[p] = total
-
-
-# no fastmath: the same roundings as numpy's ``H * H - G`` (no FMA) and ``np.maximum``
-@njit(cache=True, nogil=True, error_model="numpy")
-def principal_from_mean_gaussian(H, G, k1, k2):
-    """Write ``(k1, k2) = H ± sqrt(max(H² − G, 0))`` (Eq. 20) in one pass, bit-identical to
-    :func:`lesioncurv.curvature.derived.principal_curvatures` (which takes six numpy
-    passes and as many temporaries); NaN propagates as in ``np.maximum``."""
-    n = H.shape[0]
-    for p in range(n):
-        h = H[p]
-        d = h * h - G[p]
-        if not (d >= 0.0 or d != d):  # np.maximum(d, 0.0): d unless d < 0.0
-            d = 0.0
-        root = math.sqrt(d)
-        k1[p] = h + root
-        k2[p] = h - root

@@ -451,6 +451,10 @@ def _mesh_geometry(
     )
 
 
+#: The fallback normals of :func:`~lesioncurv.curvature._kernels.normalise`'s first pass: none.
+_NO_FALLBACK = np.zeros((0, 3))
+
+
 class _GeometryPasses:
     """The face passes of :func:`_mesh_geometry` over one mesh, in their order: face basics,
     normal refinements, final projected angles.
@@ -514,13 +518,20 @@ class _GeometryPasses:
 
     def unit(self, vectors: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Write the unit vectors of per-vertex sums to ``out`` and return it."""
-        # a zero sum (faces that cancel, or no face) takes the first face's normal
-        fallback = np.zeros((0, 3))
-        if _k.has_zero_rows(vectors):
+        # a zero sum (faces that cancel, or no face) takes the first face's normal: built,
+        # and the rows normalised again, only when the first pass met one (no separate
+        # scan for zero rows, one kernel fewer to compile)
+        found = [False] * len(self.vertex_ranges)
+
+        def first(index: int, lo: int, hi: int) -> None:
+            found[index] = _k.normalise(vectors, _NO_FALLBACK, lo, hi, out)
+
+        run_split(first, self.vertex_ranges)
+        if any(found):
             fallback = _k.first_face_normals(self.f, self.face_normals, self.degenerate, self.n)
-        run_split(
-            lambda i, lo, hi: _k.normalise(vectors, fallback, lo, hi, out), self.vertex_ranges
-        )
+            run_split(
+                lambda i, lo, hi: _k.normalise(vectors, fallback, lo, hi, out), self.vertex_ranges
+            )
         return out
 
     def refine_normals(self, vn: np.ndarray, iterations: int) -> None:

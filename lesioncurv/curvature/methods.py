@@ -27,7 +27,7 @@ from lesioncurv.curvature.geometry import (
 )
 from lesioncurv.curvature.options import WEIGHTINGS, CurvatureOptions, checked_options
 from lesioncurv.errors import MeshError
-from lesioncurv.mesh import check_edges, validate_mesh
+from lesioncurv.mesh import check_edges, corner_index_type, sort_corners_into, validate_mesh
 
 __all__ = [
     "FACE_CURVATURE_ALIASES",
@@ -107,29 +107,18 @@ def _corner_adjacency(
     """Return ``(start, corner, dest, source)`` of a mesh of ``n`` vertices: the corners of
     vertex p are the slots ``start[p]:start[p + 1]`` of ``corner`` (their indices 3t + k),
     ``dest`` (the far ends of their outgoing half-edges) and ``source`` (the near ends of
-    the face's half-edge into p), in face order (see
-    :func:`lesioncurv.curvature._kernels.fill_corners`)."""
+    the face's half-edge into p), in face order.
+
+    The surface checks' counting sort (:func:`lesioncurv.mesh.sort_corners_into`), into
+    the workspace's arrays: one compiled sort for both (one thread; the two-thread
+    count-and-fill it replaced cost two more kernels to compile)."""
     m = faces.shape[0]
     # int32 where it fits: the adjacency is the largest memory of the vertex passes
-    index_type = np.int32 if 3 * m < np.iinfo(np.int32).max else np.int64
+    index_type = corner_index_type(m, n)
     corner = scratch.array("corner", (3 * m,), index_type)
     dest = scratch.array("dest", (3 * m,), index_type)
     source = scratch.array("source", (3 * m,), index_type)
-    ranges = split_ranges(m, m)
-    # each half of the faces counts its corners per vertex; the second half's
-    # corners of a vertex go after the first half's, so the order is the serial one
-    counts = [
-        scratch.array(f"counts{i}", (n + 1,), np.int64, zero=True) for i in range(len(ranges))
-    ]
-    run_split(lambda i, lo, hi: _k.count_corners(faces, lo, hi, counts[i]), ranges)
-    start = np.cumsum(add_parts([c.copy() for c in counts]))
-    fills = [start[:-1].copy()]
-    for part in counts[:-1]:
-        fills.append(fills[-1] + part[1:])
-    run_split(
-        lambda i, lo, hi: _k.fill_corners(faces, lo, hi, fills[i], corner, dest, source),
-        ranges,
-    )
+    start = sort_corners_into(faces, n, dest, source, corner)
     return start, corner, dest, source
 
 
@@ -517,9 +506,15 @@ def _vertex_results(
             return np.divide(num[lo:hi], den[lo:hi], out=into[lo:hi])
 
     def principal(kind: str, G: np.ndarray) -> None:
-        _k.principal_from_mean_gaussian(
-            out[f"H_{kind}"][lo:hi], G[lo:hi], out[f"k1_{kind}"][lo:hi], out[f"k2_{kind}"][lo:hi]
-        )
+        # derived.principal_curvatures' operations in place (root in k2, no temporaries):
+        # the same bits, and one kernel fewer to compile for a pass numpy does at memory speed
+        H, k1, root = out[f"H_{kind}"][lo:hi], out[f"k1_{kind}"][lo:hi], out[f"k2_{kind}"][lo:hi]
+        np.multiply(H, H, out=root)
+        np.subtract(root, G[lo:hi], out=root)
+        np.maximum(root, 0.0, out=root)
+        np.sqrt(root, out=root)
+        np.add(H, root, out=k1)
+        np.subtract(H, root, out=root)
 
     if triangular:
         divide(q["H_num"], q["w_sum"], out["H_triangular"])
