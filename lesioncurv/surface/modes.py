@@ -125,7 +125,7 @@ def _zero_set_surface(field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     cubes over the box of the inside nodes plus one node gives the same
     vertices and faces in the same order (no other cube has a sign change).
     """
-    lowest, highest = _positive_box(np.ascontiguousarray(field))
+    lowest, highest = _positive_box(field)
     if lowest[0] > highest[0]:
         return level_set_surface(field, level=0.0)  # nothing inside
     start = np.maximum(lowest - 1, 0)
@@ -135,21 +135,25 @@ def _zero_set_surface(field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return vertices + start.astype(np.float64), faces
 
 
-@njit(cache=True)
 def _positive_box(field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return the lowest and highest index per axis of the nodes where ``field > 0`` (one pass)."""
+    """Return the lowest and highest index per axis of the nodes where ``field > 0``
+    (``lowest = field.shape``, ``highest = -1`` when there are none).
+
+    numpy, not a compiled kernel: as fast on a 512 × 512 × 300 grid (one
+    comparison pass, then reductions of its planes; the last axis only within
+    the rows found) and nothing to compile.
+    """
     lowest = np.array(field.shape, dtype=np.int64)
     highest = np.full(3, -1, dtype=np.int64)
-    for i in range(field.shape[0]):
-        for j in range(field.shape[1]):
-            for k in range(field.shape[2]):
-                if field[i, j, k] > 0.0:
-                    lowest[0] = min(lowest[0], i)
-                    lowest[1] = min(lowest[1], j)
-                    lowest[2] = min(lowest[2], k)
-                    highest[0] = max(highest[0], i)
-                    highest[1] = max(highest[1], j)
-                    highest[2] = max(highest[2], k)
+    inside = np.greater(field, 0.0)
+    rows = np.any(inside, axis=2)
+    i = np.flatnonzero(np.any(rows, axis=1))
+    if i.size == 0:
+        return lowest, highest
+    j = np.flatnonzero(np.any(rows, axis=0))
+    k = np.flatnonzero(np.any(inside[i[0] : i[-1] + 1, j[0] : j[-1] + 1], axis=(0, 1)))
+    lowest[:] = i[0], j[0], k[0]
+    highest[:] = i[-1], j[-1], k[-1]
     return lowest, highest
 
 
@@ -421,17 +425,21 @@ def _thin_protrusions(
     return kept | (near & region)
 
 
-@njit(cache=True)
 def _largest_per_label(labels: np.ndarray, values: np.ndarray, count: int) -> np.ndarray:
-    """Return ``ndimage.maximum(values, labels, index=1..count)`` in one pass (labels 0 ignored)."""
-    largest = np.full(count, -np.inf)
-    flat_labels = labels.ravel()
-    flat_values = values.ravel()
-    for index in range(flat_labels.shape[0]):
-        label = flat_labels[index]
-        if label > 0 and flat_values[index] > largest[label - 1]:
-            largest[label - 1] = flat_values[index]
-    return largest
+    """Return ``ndimage.maximum(values, labels, index=1..count)`` (labels 0 ignored) as
+    float64 (-inf for a label without nodes).
+
+    ``ndimage.maximum`` sorts every value it is given, so it gets only the
+    labelled nodes (the thin pieces, a small part of the grid): no compiled
+    kernel for a mode that runs once per lesion.
+    """
+    labelled = labels > 0
+    present = labels[labelled]
+    if count == 0 or present.size == 0:
+        return np.full(count, -np.inf)
+    largest = ndimage.maximum(values[labelled], present, index=np.arange(1, count + 1))
+    found = np.bincount(present, minlength=count + 1)[1 : count + 1] > 0
+    return np.where(found, np.asarray(largest, dtype=np.float64), -np.inf)
 
 
 def _keep_detail(
