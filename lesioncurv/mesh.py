@@ -165,17 +165,19 @@ def check_edges(
     """
     f = np.ascontiguousarray(faces, dtype=np.intp).reshape(-1, 3)
     n = int(n_vertices)
-    repeated = _repeated_index_faces(f)
-    if repeated.size:
+    start, ahead, behind = sort_corners(f, n) if corners is None else corners
+    boundary = np.empty(n, dtype=np.bool_)
+    counts = np.zeros(4, dtype=np.int64)
+    examples = np.full((3, 3), -1, dtype=np.int64)
+    _scan_corners(start, ahead, behind, boundary, counts, examples)
+    if counts[3]:  # the scan saw a face repeat a vertex: find them (rare, so numpy)
+        repeated = np.flatnonzero(
+            (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
+        )
         raise MeshError(
             f"{name}: {repeated.size} face(s) repeat a vertex index "
             f"(first: face {repeated[0]} = {f[repeated[0]].tolist()})"
         )
-    start, ahead, behind = sort_corners(f, n) if corners is None else corners
-    boundary = np.empty(n, dtype=np.bool_)
-    counts = np.zeros(3, dtype=np.int64)
-    examples = np.full((3, 3), -1, dtype=np.int64)
-    _scan_corners(start, ahead, behind, boundary, counts, examples)
     _raise_edge_defects(f, counts, examples, name)
     return boundary
 
@@ -192,7 +194,7 @@ def _raise_edge_defects(
     faces: np.ndarray, counts: np.ndarray, examples: np.ndarray, name: str
 ) -> None:
     """Raise the MeshError of the first defect kind :func:`_scan_corners` counted (if any)."""
-    duplicates, overshared, misoriented = (int(c) for c in counts)
+    duplicates, overshared, misoriented = (int(c) for c in counts[:3])
     if duplicates:
         held = _faces_with(faces, *examples[0].tolist())
         raise MeshError(
@@ -212,22 +214,6 @@ def _raise_edge_defects(
             f"faces, the faces are not consistently oriented (first: edge ({p}, {q}) in "
             f"faces {_faces_with(faces, p, q)})"
         )
-
-
-@njit(cache=True, nogil=True)
-def _repeated_index_faces(faces):  # pragma: no cover - compiled
-    """Indices of the faces that repeat a vertex index (one pass, no temporaries)."""
-    count = 0
-    for t in range(faces.shape[0]):
-        if faces[t, 0] == faces[t, 1] or faces[t, 1] == faces[t, 2] or faces[t, 2] == faces[t, 0]:
-            count += 1
-    out = np.empty(count, dtype=np.int64)
-    count = 0
-    for t in range(faces.shape[0]):
-        if faces[t, 0] == faces[t, 1] or faces[t, 1] == faces[t, 2] or faces[t, 2] == faces[t, 0]:
-            out[count] = t
-            count += 1
-    return out
 
 
 def sort_corners(faces: ArrayLike, n_vertices: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -322,9 +308,11 @@ def _scan_corners(start, ahead, behind, boundary, counts, examples):  # pragma: 
     the vertex is sound unless that corner's face is the reversed twin
     (p, b, a) of s's. It is on the boundary when some ``ahead`` is nobody's
     ``behind``. A vertex with a collision or a twin (rare) is counted corner
-    by corner (:func:`_count_corner`). ``counts`` (3,) adds the faces
-    repeating an earlier face's vertices, the edges in more than two faces
-    and the edges two faces traverse the same way; ``examples`` rows hold
+    by corner (:func:`_count_corner`). ``counts`` (4,) adds the faces
+    repeating an earlier face's vertices, the edges in more than two faces,
+    the edges two faces traverse the same way and the corners of faces that
+    repeat a vertex index (a corner whose face's next or previous vertex is
+    its own: the other counts mean nothing then); ``examples`` rows hold
     the first repeated face's vertices and the first edge of each kind.
     """
     mask = _TABLE_SIZE - 1
@@ -336,6 +324,8 @@ def _scan_corners(start, ahead, behind, boundary, counts, examples):  # pragma: 
         hi = start[p + 1]
         simple = True
         for r in range(lo, hi):
+            if ahead[r] == p or behind[r] == p:
+                counts[3] += 1
             key = behind[r] & mask
             simple &= behind_owner[key] != p
             behind_owner[key] = p

@@ -41,7 +41,7 @@ RULE_ANGLE = 0
 RULE_AREA = 1
 RULE_MAX = 2
 
-# columns of the geometry accumulator filled by face_basics and add_tip_sums
+# columns of the geometry accumulator filled by face_basics and scatter_angles
 GEOMETRY_CHANNELS = 7  # 0 A_p/3, 1 mixed area, 2 Σφ, 3 Σφ (non-degenerate), 4–6 normal sum
 
 # columns of the curvature accumulator of face_and_vertex_curvatures
@@ -161,11 +161,16 @@ def face_basics(V, F, tol, rule, lo, hi, dbl, fn, degen, areas, dots, acc):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def add_tip_sums(F, tip, fn, degen, lo, hi, want_normals, acc):
-    """Faces lo:hi (tip angles in the block buffer ``tip`` at ``t − lo``): add ``Σ φ_tp`` to
-    ``acc`` column 2, the same over non-degenerate faces to column 3 and, if
-    ``want_normals``, ``Σ φ_tp n_t`` to columns 4–6."""
-    # loads first, then the scatters (a store into ``acc`` could alias ``tip`` or ``fn``)
+def scatter_angles(F, angles, first, fn, degen, lo, hi, total, kept, normal, acc):
+    """Faces lo:hi, angles ``a_tp`` at row ``t − first`` of ``angles`` (``first = lo``: a
+    block buffer; 0: the whole mesh's): add ``Σ a_tp`` to ``acc`` column ``total``, the
+    same over the non-degenerate faces to column ``kept`` and ``Σ a_tp n_t`` over them to
+    columns ``normal`` to ``normal + 2``; a negative column is not written.
+
+    One kernel for the three scatters after numpy's ``arctan2`` (tip sums and first
+    normals, refined normal sums, projected angle sums): one compile instead of three.
+    """
+    # loads first, then the scatters (a store into ``acc`` could alias ``angles`` or ``fn``)
     for t in range(lo, hi):
         good = not degen[t]
         nx = fn[t, 0]
@@ -173,14 +178,16 @@ def add_tip_sums(F, tip, fn, degen, lo, hi, want_normals, acc):
         nz = fn[t, 2]
         for k in range(3):
             p = F[t, k]
-            a = tip[t - lo, k]
-            acc[p, 2] += a
+            a = angles[t - first, k]
+            if total >= 0:
+                acc[p, total] += a
             if good:
-                acc[p, 3] += a
-                if want_normals:
-                    acc[p, 4] += a * nx
-                    acc[p, 5] += a * ny
-                    acc[p, 6] += a * nz
+                if kept >= 0:
+                    acc[p, kept] += a
+                if normal >= 0:
+                    acc[p, normal] += a * nx
+                    acc[p, normal + 1] += a * ny
+                    acc[p, normal + 2] += a * nz
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
@@ -306,38 +313,6 @@ def _projected_corner(n0, n1, n2, ax, ay, az, bx, by, bz, dot, nx, ny, nz):
     ne1 = n0 * ax + n1 * ay + n2 * az
     ne2 = -(n0 * bx + n1 * by + n2 * bz)
     return abs(n0 * nx + n1 * ny + n2 * nz), dot - ne1 * ne2
-
-
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def add_angle_normals(F, angles, fn, degen, lo, hi, acc):
-    """Faces lo:hi (angles in a block buffer at ``t − lo``): add ``a_tp n_t`` of the
-    non-degenerate faces to ``acc`` (n, 3)."""
-    for t in range(lo, hi):
-        if degen[t]:
-            continue
-        nx = fn[t, 0]
-        ny = fn[t, 1]
-        nz = fn[t, 2]
-        for k in range(3):
-            p = F[t, k]
-            a = angles[t - lo, k]
-            acc[p, 0] += a * nx
-            acc[p, 1] += a * ny
-            acc[p, 2] += a * nz
-
-
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def add_angle_sums(F, angles, degen, lo, hi, acc):
-    """Faces lo:hi (angles of the whole mesh, (m, 3)): add ``Σ a_tp`` to ``acc`` column 0 and
-    the same over non-degenerate faces to column 1."""
-    for t in range(lo, hi):
-        good = not degen[t]
-        for k in range(3):
-            p = F[t, k]
-            a = angles[t, k]
-            acc[p, 0] += a
-            if good:
-                acc[p, 1] += a
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")

@@ -508,9 +508,10 @@ class _GeometryPasses:
                     self.double_area, self.face_normals, self.degenerate, tip, dots, sums[index],
                 )  # fmt: skip
                 np.arctan2(tip, dots, out=tip)
-                _k.add_tip_sums(
-                    f, tip, self.face_normals, self.degenerate, lo, hi, want_angle_normals,
-                    sums[index],
+                # Σφ in column 2, over the non-degenerate faces in 3, Σφ n_t in 4-6
+                _k.scatter_angles(
+                    f, tip, lo, self.face_normals, self.degenerate, lo, hi, 2, 3,
+                    4 if want_angle_normals else -1, sums[index],
                 )  # fmt: skip
 
         run_split(basics, self.ranges)
@@ -551,9 +552,10 @@ class _GeometryPasses:
                     v, f, self.double_area, self.degenerate, vn, lo, hi, False, y, x, num, den
                 )
                 np.arctan2(y, x, out=y)
-                _k.add_angle_normals(
-                    f, y, self.face_normals, self.degenerate, lo, hi, normal_sums[index]
-                )
+                _k.scatter_angles(  # only Σφ' n_t, in columns 0-2
+                    f, y, lo, self.face_normals, self.degenerate, lo, hi, -1, -1, 0,
+                    normal_sums[index],
+                )  # fmt: skip
 
         for _ in range(iterations):
             run_split(refine, self.ranges)
@@ -577,7 +579,10 @@ class _GeometryPasses:
                 )
                 np.arctan2(y, x, out=phi_p[lo:hi])
                 np.arctan2(num, den, out=solid_angles[lo:hi])
-                _k.add_angle_sums(f, phi_p, self.degenerate, lo, hi, angle_sums[index])
+                _k.scatter_angles(  # Σφ' in column 0, over the non-degenerate faces in 1
+                    f, phi_p, 0, self.face_normals, self.degenerate, lo, hi, 0, 1, -1,
+                    angle_sums[index],
+                )  # fmt: skip
             solid_angles[first:last] *= 2.0
 
         run_split(final, self.ranges)
