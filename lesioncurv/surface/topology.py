@@ -14,10 +14,12 @@ from numba import njit
 from scipy.sparse.csgraph import connected_components
 
 from lesioncurv.mesh import (
+    corner_index_type,
     edge_face_counts,
     face_areas,
     face_volumes,
     signed_volume,
+    sort_corners_into,
     surface_area,
 )
 
@@ -51,45 +53,29 @@ def _count_cycles(successor: np.ndarray, vertex_of: np.ndarray, n_vertices: int)
 
 
 @njit(cache=True)
-# C901 allowed (a numba kernel): the counting sort of directed edges and the reverse
-# look-up among a head's few edges, one compiled pass without temporaries
-def _reverse_edges(faces: np.ndarray, n_vertices: int) -> np.ndarray:  # noqa: C901
+def _reverse_edges(start: np.ndarray, corner: np.ndarray, ahead: np.ndarray) -> np.ndarray:
     """Return, per directed edge ``3f+i`` (corner i to corner i+1 of face f), its reverse edge.
 
+    From the corners sorted by vertex (:func:`lesioncurv.mesh.sort_corners_into`:
+    the edges grouped by tail, ``corner`` their ids, ``ahead`` their heads).
     Returns an empty array unless every directed edge occurs once and its
     reverse occurs too (then each undirected edge is in two faces, once each
-    way). The edges are grouped by tail with a counting sort, and each edge's
-    reverse is looked up among the few edges leaving its head: no global sort.
+    way). Each edge's reverse is looked up among the few edges leaving its
+    head: no global sort.
     """
-    m = faces.shape[0]
-    starts = np.zeros(n_vertices + 1, dtype=np.int64)
-    for f in range(m):
-        for corner in range(3):
-            starts[faces[f, corner] + 1] += 1
-    for v in range(n_vertices):
-        starts[v + 1] += starts[v]
-    filled = starts[:-1].copy()
-    leaving = np.empty(3 * m, dtype=np.int64)  # edge ids grouped by tail vertex
-    leaving_head = np.empty(3 * m, dtype=np.int64)  # and their heads, side by side
-    for f in range(m):
-        for corner in range(3):
-            tail = faces[f, corner]
-            leaving[filled[tail]] = 3 * f + corner
-            leaving_head[filled[tail]] = faces[f, (corner + 1) % 3]
-            filled[tail] += 1
-    reverse = np.empty(3 * m, dtype=np.int64)
-    for tail in range(n_vertices):
-        for position in range(starts[tail], starts[tail + 1]):
-            head = leaving_head[position]
+    reverse = np.empty(corner.shape[0], dtype=np.int64)
+    for tail in range(start.shape[0] - 1):
+        for position in range(start[tail], start[tail + 1]):
+            head = ahead[position]
             same = 0
-            for other in range(starts[tail], starts[tail + 1]):
-                if leaving_head[other] == head:
+            for other in range(start[tail], start[tail + 1]):
+                if ahead[other] == head:
                     same += 1
             found = 0
-            for other in range(starts[head], starts[head + 1]):
-                if leaving_head[other] == tail:
+            for other in range(start[head], start[head + 1]):
+                if ahead[other] == tail:
                     found += 1
-                    reverse[leaving[position]] = leaving[other]
+                    reverse[corner[position]] = corner[other]
             if same != 1 or found != 1:
                 return np.empty(0, dtype=np.int64)
     return reverse
@@ -102,8 +88,12 @@ def _fans_of_oriented_manifold(faces: np.ndarray, n_vertices: int) -> np.ndarray
     ``v`` whose face leaves ``v`` towards ``b``, the next corner is ``v``'s in
     the face that holds the directed edge ``(b, v)``. Each cycle is one fan.
     """
-    faces = np.ascontiguousarray(faces, dtype=np.int64)
-    partner = _reverse_edges(faces, int(n_vertices))
+    faces = np.ascontiguousarray(faces, dtype=np.intp)
+    n = int(n_vertices)
+    # the surface checks' counting sort (compiled once for both) groups the edges by tail
+    corner = np.empty(3 * faces.shape[0], dtype=corner_index_type(faces.shape[0], n))
+    ahead, behind = np.empty_like(corner), np.empty_like(corner)
+    partner = _reverse_edges(sort_corners_into(faces, n, ahead, behind, corner), corner, ahead)
     if len(partner) == 0:
         return None
     # Corner 3f+i (vertex v, the tail of edge 3f+i towards b): its successor
