@@ -140,10 +140,10 @@ def test_random_masks_are_closed_in_every_mode(labels, spacing, mode):
         _assert_closed_outward(surface)
 
 
-def _sphere_h_error(mode: str, spacing) -> tuple[float, float]:
+def _sphere_h_error(mode: str, spacing, options=None) -> tuple[float, float]:
     from lesioncurv import curvatures
 
-    (surface,) = surface_from_mask(_ball(10.0, spacing), mode=mode)
+    (surface,) = surface_from_mask(_ball(10.0, spacing), mode=mode, options=options)
     result = curvatures(surface.vertices, surface.faces, methods=["triangular"], weighting="area")
     relative = (result["H_triangular"] - 0.1) / 0.1
     order = np.argsort(np.abs(relative))
@@ -282,3 +282,71 @@ def test_relaxation_conditions_triangles():
         area_spread(relaxed.vertices, relaxed.faces)["min_relative"]
         > 10 * (area_spread(plain.vertices, plain.faces)["min_relative"])
     )
+
+
+def _exact_sphere_field() -> np.ndarray:
+    """Return the exact signed distance of a 10 mm ball on a 1 mm grid (centre off the nodes)."""
+    axis = np.arange(-15, 16) + 0.31
+    x, y, z = np.meshgrid(axis, axis, axis, indexing="ij")
+    return 10.0 - np.sqrt(x**2 + y**2 + z**2)
+
+
+def _median_h_error_of_ball(vertices, faces) -> float:
+    from lesioncurv import curvatures
+
+    result = curvatures(vertices, faces, methods=["triangular"], weighting="area")
+    relative = np.abs(result["H_triangular"] - 0.1) / 0.1
+    order = np.argsort(relative)
+    weights = np.cumsum(result["vertex_area"][order])
+    return float(relative[order][np.searchsorted(weights, weights[-1] / 2)])
+
+
+def test_edge_flips_and_spline_projection_lower_curvature_noise_on_an_exact_field():
+    """sdf_gauss_spicules' regular triangles: no voxels, so the gain is the mesh's alone."""
+    from lesioncurv.mesh import euler_characteristic
+    from lesioncurv.surface.modes import _regular_zero_set, _relaxed_zero_set
+
+    spacing = np.ones(3)
+    vertices, faces = _relaxed_zero_set(_exact_sphere_field(), spacing, 0.001, 10)
+    plain = _median_h_error_of_ball(vertices, faces)
+    errors = {}
+    for flips, order in [(True, 1), (False, 3), (True, 3)]:
+        regular, triangles = _regular_zero_set(
+            _exact_sphere_field(), spacing, 0.001, 10, edge_flips=flips, projection_order=order
+        )
+        assert manifold_report(regular, triangles).ok
+        assert euler_characteristic(triangles) == 2
+        assert signed_volume(regular, triangles) == pytest.approx(
+            signed_volume(vertices, faces), rel=1e-3
+        )
+        errors[flips, order] = _median_h_error_of_ball(regular, triangles)
+    # Measured: 2.8 % relaxed marching cubes; 2.5 % flips, 2.2 % spline, 1.3 % both.
+    assert errors[True, 1] < plain and errors[False, 3] < plain
+    assert errors[True, 3] < 0.6 * plain
+
+
+def test_flip_edges_keeps_the_manifold_and_follows_the_field():
+    from lesioncurv.mesh import euler_characteristic
+    from lesioncurv.surface.modes import _relaxed_zero_set
+    from lesioncurv.surface.regularize import against_field, field_normals, flip_edges
+    from lesioncurv.surface.remesh import FieldSampler
+
+    field = _exact_sphere_field()
+    vertices, faces = _relaxed_zero_set(field, np.ones(3), 0.001, 10)
+    normals = field_normals(FieldSampler(field), vertices, np.ones(3))
+    flipped, count = flip_edges(vertices, faces, normals)
+    assert count > 0 and not np.array_equal(flipped, faces)
+    assert manifold_report(vertices, flipped).ok
+    assert euler_characteristic(flipped) == 2
+    assert not against_field(vertices, flipped, normals).any()
+    assert np.bincount(flipped.ravel()).min() >= 4
+
+
+def test_spicule_mode_regularises_its_triangles_by_default():
+    defaults = SURFACE_MODES["sdf_gauss_spicules"].defaults
+    assert defaults["edge_flips"] is True and defaults["projection_order"] == 3
+    _, median = _sphere_h_error("sdf_gauss_spicules", (1.0, 1.0, 1.0))
+    _, before = _sphere_h_error(
+        "sdf_gauss_spicules", (1.0, 1.0, 1.0), {"edge_flips": False, "projection_order": 1}
+    )
+    assert median < before

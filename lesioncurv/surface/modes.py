@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -21,7 +22,7 @@ from numba import njit
 from scipy import ndimage
 
 from lesioncurv.errors import ConfigError
-from lesioncurv.options import AUTO, Options, choice, integer, number
+from lesioncurv.options import AUTO, Options, choice, flag, integer, number
 from lesioncurv.surface.conditioning import clear_level_in_place
 from lesioncurv.surface.gradient import node_gradient
 from lesioncurv.surface.levelset import (
@@ -33,6 +34,14 @@ from lesioncurv.surface.levelset import (
     upsample,
 )
 from lesioncurv.surface.marching import binary_surface, level_set_surface
+from lesioncurv.surface.regularize import (
+    against_field,
+    field_normals,
+    flip_edges,
+    keep_field_orientation,
+    smooth_vertices,
+    spline_projection,
+)
 from lesioncurv.surface.remesh import FieldSampler, relax_onto_level_set
 from lesioncurv.surface.smoothing import taubin_smooth
 from lesioncurv.surface.topology import signed_volume, surface_area
@@ -55,6 +64,8 @@ __all__ = [
 MeshResult = tuple[np.ndarray, np.ndarray, dict[str, object]]
 #: A smooth body on the fine grid and how to unite details with it (None: none).
 BodyAndDetail = tuple[np.ndarray, Callable[[np.ndarray], np.ndarray] | None]
+#: Meshes a fine field: (field, fine spacing, node clearance mm, relaxation sweeps) -> mesh.
+ZeroSet = Callable[[np.ndarray, np.ndarray, float, float], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True)
@@ -208,11 +219,22 @@ def _relaxed_zero_set(
     """Return the zero set of ``field`` (modified in place), relaxed onto the level set."""
     clear_level_in_place(field, level=0.0, clearance=clearance)
     vertices, faces = _zero_set_surface(field)
+    return _relaxed(vertices, faces, FieldSampler(field), fine_spacing, relax_iterations), faces
+
+
+def _relaxed(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    sampler: FieldSampler,
+    fine_spacing: np.ndarray,
+    relax_iterations: float,
+) -> np.ndarray:
+    """Return the vertices relaxed onto the sampler's zero set (as given if it moved the shape)."""
     if relax_iterations > 0:
         relaxed = relax_onto_level_set(
             vertices,
             faces,
-            FieldSampler(field),
+            sampler,
             iterations=int(relax_iterations),
             metric=fine_spacing,
         )
@@ -221,6 +243,46 @@ def _relaxed_zero_set(
         after = signed_volume(relaxed * fine_spacing, faces)
         if after > 0 and abs(after - before) <= 0.1 * abs(before):
             vertices = relaxed
+    return vertices
+
+
+def _regular_zero_set(
+    field: np.ndarray,
+    fine_spacing: np.ndarray,
+    clearance: float,
+    relax_iterations: float,
+    *,
+    edge_flips: bool,
+    projection_order: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return :func:`_relaxed_zero_set`'s mesh with regular triangles on a smooth zero set.
+
+    ``edge_flips``: valence and Delaunay flips guided by the field normal,
+    then the relaxation again on the new fans (not at tips);
+    ``projection_order`` 3: the vertices are moved onto a level set of the
+    field's cubic spline, not the trilinear zero set
+    (:mod:`lesioncurv.surface.regularize`; docs/surfaces.md, "Mesh
+    conditioning").
+    """
+    vertices, faces = _relaxed_zero_set(field, fine_spacing, clearance, relax_iterations)
+    if len(faces) == 0:
+        return vertices, faces
+    sampler = FieldSampler(field)
+    normals = field_normals(sampler, vertices, fine_spacing)
+    if against_field(vertices * fine_spacing, faces, normals).any():
+        return vertices, faces  # a fold of marching cubes: regularising would spread it
+    if edge_flips:
+        faces, flipped = flip_edges(vertices * fine_spacing, faces, normals)
+        if flipped:
+            relaxed = _relaxed(vertices, faces, sampler, fine_spacing, relax_iterations)
+            # A second relaxation would pull spicule tips in: smooth parts only.
+            tips = ~smooth_vertices(faces, normals, len(vertices))
+            relaxed[tips] = vertices[tips]
+            vertices = keep_field_orientation(
+                vertices, relaxed, faces, fine_spacing, vertex_normals=normals
+            )
+    if projection_order == 3:
+        vertices = spline_projection(field, vertices, faces, fine_spacing, vertex_normals=normals)
     return vertices, faces
 
 
@@ -234,6 +296,7 @@ def _level_set_mesh(
     node_clearance: float,
     relax_iterations: int,
     shape_field: Callable[[_LesionFields], BodyAndDetail],
+    zero_set: ZeroSet = _relaxed_zero_set,
 ) -> MeshResult:
     """Return the zero-set mesh of a field built from the region's signed distance on a finer grid.
 
@@ -241,7 +304,8 @@ def _level_set_mesh(
     (interpolated signed distance, smoothed etc.) and the function that unites
     it with the unsmoothed details (None: no details). The body's level is
     shifted until the mesh keeps the mask's voxel volume; details are not, so
-    a thin spicule is never thinned by the shift.
+    a thin spicule is never thinned by the shift. ``zero_set`` meshes a
+    field: :func:`_relaxed_zero_set`'s signature.
     """
     target = _auto(fine_spacing_mm, spacing.min())
     factors = fine_factors(spacing, target)
@@ -272,16 +336,14 @@ def _level_set_mesh(
     max_shift = 0.5 * float(spacing.max())
     level = _volume_level(field_at, fine_spacing, target=voxel_volume, max_shift=max_shift)
     clearance = node_clearance * fine_spacing.min()
-    vertices, faces = _relaxed_zero_set(field_at(level), fine_spacing, clearance, relax_iterations)
+    vertices, faces = zero_set(field_at(level), fine_spacing, clearance, relax_iterations)
     # Relaxation moves small lesions' vertices inwards a little (chords of a
     # curved level set): one more Newton step on the relaxed mesh when it shows.
     points = vertices * fine_spacing
     error = signed_volume(points, faces) - voxel_volume if len(faces) else 0.0
     if abs(error) > _RELAXED_VOLUME_TOLERANCE * voxel_volume:
         level = float(np.clip(level + error / surface_area(points, faces), -max_shift, max_shift))
-        vertices, faces = _relaxed_zero_set(
-            field_at(level), fine_spacing, clearance, relax_iterations
-        )
+        vertices, faces = zero_set(field_at(level), fine_spacing, clearance, relax_iterations)
     info: dict[str, object] = {
         "fine_spacing_mm": fine_spacing.tolist(),
         "refinement": factors.tolist(),
@@ -328,13 +390,17 @@ def _sdf_gauss(
     detail_margin: float = 0.0,
     thin_width_mm: float = 0.0,
     min_length_mm: float | str = AUTO,
+    edge_flips: bool = False,
+    projection_order: int = 1,
     interpolation_order: int,
     node_clearance: float,
     relax_iterations: int,
 ) -> MeshResult:
     """Signed distance on the fine grid smoothed by an isotropic Gaussian of ``sigma_mm``.
 
-    ``connectivity`` is not used (see :func:`_sdf`).
+    ``connectivity`` is not used (see :func:`_sdf`). ``edge_flips`` and
+    ``projection_order`` (``sdf_gauss_spicules`` only): see
+    :func:`_regular_zero_set`.
     """
     # Never smooth over more than half the lesion's equivalent radius.
     equivalent_radius = (3.0 * np.count_nonzero(region) * np.prod(spacing) / (4.0 * np.pi)) ** (
@@ -380,6 +446,15 @@ def _sdf_gauss(
         node_clearance=node_clearance,
         relax_iterations=relax_iterations,
         shape_field=smooth,
+        zero_set=(
+            partial(
+                _regular_zero_set,
+                edge_flips=bool(edge_flips),
+                projection_order=int(projection_order),
+            )
+            if edge_flips or projection_order != 1
+            else _relaxed_zero_set
+        ),
     )
     return mesh[0], mesh[1], {**mesh[2], "sigma_mm": float(sigma)}
 
@@ -618,6 +693,17 @@ class SdfGaussSpiculesOptions(SdfGaussOptions):
         above=0.0,
         maximum=100.0,
         auto=True,
+    )
+    edge_flips: bool = flag(
+        True,
+        "after relaxation, flip edges towards valence 6 and Delaunay triangles that follow the "
+        "field normal, then relax again (regular fans: less curvature noise)",
+    )
+    projection_order: int = choice(
+        3,
+        (1, 3),
+        "vertices end on a level set of the field's 1 trilinear or 3 cubic-spline interpolant "
+        "(3: the level that keeps the relaxed mesh's volume)",
     )
 
 
