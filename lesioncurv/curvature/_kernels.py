@@ -496,11 +496,6 @@ def _half_angle(c2, s2):
     return 1.0, 0.0
 
 
-# corners per vertex kept in registers-sized scratch by vertex_directions (more are
-# recomputed from the face directions: same values, a little slower)
-_MAX_KEPT_CORNERS = 64
-
-
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _corner_in_frame(c, vdir, phi_flat, e1x, e1y, e1z, e2x, e2y, e2z):
     """Face direction of corner ``c`` (unsigned: no floor-division sign fix, no negative
@@ -512,7 +507,7 @@ def _corner_in_frame(c, vdir, phi_flat, e1x, e1y, e1z, e2x, e2y, e2z):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def vertex_directions(start, corner, vdir, phi, degen, vn, lo, hi, out):
+def vertex_directions(start, corner, vdir, phi, degen, vn, lo, hi, kept, out):
     """Write the unit principal directions of the vertices lo:hi to ``out`` (n, 3) (Eq. 22).
 
     Per vertex p, in its tangent frame (:func:`tangent_frame` of ``vn[p]``), over
@@ -520,11 +515,13 @@ def vertex_directions(start, corner, vdir, phi, degen, vn, lo, hi, out):
     half angle of the φ'-weighted doubled-angle sum of the face directions
     ``v_t`` (sign-free); pass 1 signs each ``v_t`` by the reference and sums
     ``φ'_tp s_t v_t``; pass 2 signs each by that sum and sums again; the
-    direction is that sum, normalised (the reference where it vanishes)."""
+    direction is that sum, normalised (the reference where it vanishes).
+
+    ``kept`` (3, the largest valence) is the caller's scratch for one vertex's
+    corners in its frame (x, y, φ'): no allocation here, and no second copy of
+    the corner loop for vertices with more corners than a fixed scratch holds
+    (a fifth less to compile, the same bits)."""
     phi_flat = phi.reshape(-1)
-    kept_x = np.empty(_MAX_KEPT_CORNERS)
-    kept_y = np.empty(_MAX_KEPT_CORNERS)
-    kept_a = np.empty(_MAX_KEPT_CORNERS)
     for p in range(lo, hi):
         e1x, e1y, e1z, e2x, e2y, e2z = tangent_frame(vn[p, 0], vn[p, 1], vn[p, 2])
         c2 = 0.0
@@ -537,10 +534,9 @@ def vertex_directions(start, corner, vdir, phi, degen, vn, lo, hi, out):
             c, s, a = _corner_in_frame(cj, vdir, phi_flat, e1x, e1y, e1z, e2x, e2y, e2z)
             c2 += a * (c * c - s * s)
             s2 += a * 2.0 * c * s
-            if count < _MAX_KEPT_CORNERS:
-                kept_x[count] = c
-                kept_y[count] = s
-                kept_a[count] = a
+            kept[0, count] = c
+            kept[1, count] = s
+            kept[2, count] = a
             count += 1
         r0, r1 = _half_angle(c2, s2)
         ref0 = r0
@@ -548,22 +544,12 @@ def vertex_directions(start, corner, vdir, phi, degen, vn, lo, hi, out):
         for _ in range(2):
             sum0 = 0.0
             sum1 = 0.0
-            if count <= _MAX_KEPT_CORNERS:
-                for i in range(count):
-                    c = kept_x[i]
-                    s = kept_y[i]
-                    wt = kept_a[i] if c * ref0 + s * ref1 >= 0.0 else -kept_a[i]
-                    sum0 += wt * c
-                    sum1 += wt * s
-            else:
-                for j in range(start[p], start[p + 1]):
-                    cj = np.uint64(corner[j])
-                    if degen[cj // np.uint64(3)]:
-                        continue
-                    c, s, a = _corner_in_frame(cj, vdir, phi_flat, e1x, e1y, e1z, e2x, e2y, e2z)
-                    wt = a if c * ref0 + s * ref1 >= 0.0 else -a
-                    sum0 += wt * c
-                    sum1 += wt * s
+            for i in range(count):
+                c = kept[0, i]
+                s = kept[1, i]
+                wt = kept[2, i] if c * ref0 + s * ref1 >= 0.0 else -kept[2, i]
+                sum0 += wt * c
+                sum1 += wt * s
             ref0 = sum0
             ref1 = sum1
         length = math.sqrt(ref0 * ref0 + ref1 * ref1)

@@ -135,14 +135,18 @@ def _vertex_directions(
     """
     start, corner = adjacency[:2]
     out = np.empty((geom.n_vertices, 3))
+    ranges = split_ranges(geom.n_vertices, geom.n_faces)
+    # one vertex's corners in its frame, per thread
+    valence = int(np.diff(start).max()) if geom.n_vertices else 0
+    kept = [np.empty((3, valence)) for _ in ranges]
 
     def vertex_pass(index: int, lo: int, hi: int) -> None:
         _k.vertex_directions(
             start, corner, face_directions, geom.projected_tip_angles, geom.degenerate,
-            geom.vertex_normals, lo, hi, out,
+            geom.vertex_normals, lo, hi, kept[index], out,
         )  # fmt: skip
 
-    run_split(vertex_pass, split_ranges(geom.n_vertices, geom.n_faces))
+    run_split(vertex_pass, ranges)
     return out
 
 
