@@ -169,7 +169,10 @@ def check_edges(
     boundary = np.empty(n, dtype=np.bool_)
     counts = np.zeros(4, dtype=np.int64)
     examples = np.full((3, 3), -1, dtype=np.int64)
-    _scan_corners(start, ahead, behind, boundary, counts, examples)
+    # the scan's hash tables: owners -1 (rows 0 and 2), slots 0 (row 1)
+    tables = np.full((3, _TABLE_SIZE), -1, dtype=np.int64)
+    tables[1] = 0
+    _scan_corners(start, ahead, behind, boundary, counts, examples, tables)
     if counts[3]:  # the scan saw a face repeat a vertex: find them (rare, so numpy)
         repeated = np.flatnonzero(
             (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
@@ -262,22 +265,29 @@ def sort_corners_into(
     ``faces`` must be C-contiguous intp (m, 3); the three slot arrays of the
     :func:`corner_index_type` (the curvature engine passes its scratch arrays).
     """
-    # no corner indices: an empty slot array of the same type (the same compiled sort)
-    return _sort_corners(faces, n_vertices, ahead, behind, ahead[:0] if corner is None else corner)
+    # no corner indices: an empty slot array of the same type (the same compiled sort);
+    # the counts and fill pointers are allocated here (an allocation in a kernel is
+    # compiled code of its own)
+    start = np.zeros(n_vertices + 1, dtype=np.int64)
+    fill = np.empty(n_vertices, dtype=np.int64)
+    corner = ahead[:0] if corner is None else corner
+    _sort_corners(faces, n_vertices, ahead, behind, corner, start, fill)
+    return start
 
 
 @njit(cache=True, nogil=True)
-def _sort_corners(faces, n, ahead, behind, corner):  # pragma: no cover - compiled
-    """Counting sort of the corners by vertex, stable in face order: returns ``start``
-    (n + 1,) and fills ``ahead``/``behind`` (3m,) with each corner's next and previous
-    vertex in its face and, unless it is empty, ``corner`` with its index 3t + k."""
-    start = np.zeros(n + 1, dtype=np.int64)
+def _sort_corners(faces, n, ahead, behind, corner, start, fill):  # pragma: no cover - compiled
+    """Counting sort of the corners by vertex, stable in face order: fills ``start``
+    (n + 1,, zeros on entry) and ``ahead``/``behind`` (3m,) with each corner's next and
+    previous vertex in its face and, unless it is empty, ``corner`` with its index
+    3t + k; ``fill`` (n,) is scratch."""
     for t in range(faces.shape[0]):
         for k in range(3):
             start[faces[t, k] + 1] += 1
     for p in range(n):
         start[p + 1] += start[p]
-    fill = start[:-1].copy()
+    for p in range(n):
+        fill[p] = start[p]
     indices = corner.shape[0] > 0
     for t in range(faces.shape[0]):
         for k in range(3):
@@ -296,7 +306,7 @@ _TABLE_SIZE = 1024
 
 
 @njit(cache=True, nogil=True)
-def _scan_corners(start, ahead, behind, boundary, counts, examples):  # pragma: no cover
+def _scan_corners(start, ahead, behind, boundary, counts, examples, tables):  # pragma: no cover
     """Judge every edge from the corners of its vertices; write ``boundary``; count defects.
 
     Corner s of vertex p (face p → a → b) holds the half-edges p → a and
@@ -314,11 +324,14 @@ def _scan_corners(start, ahead, behind, boundary, counts, examples):  # pragma: 
     repeat a vertex index (a corner whose face's next or previous vertex is
     its own: the other counts mean nothing then); ``examples`` rows hold
     the first repeated face's vertices and the first edge of each kind.
+    ``tables`` (3, :data:`_TABLE_SIZE`) are the hash tables, from the caller (no
+    allocation to compile): the vertex that last used a ``behind`` key (-1 on
+    entry), its slot, and the vertex that last used an ``ahead`` key (-1).
     """
     mask = _TABLE_SIZE - 1
-    behind_owner = np.full(_TABLE_SIZE, -1, dtype=np.int64)  # the vertex that last used a key
-    behind_slot = np.zeros(_TABLE_SIZE, dtype=np.int64)
-    ahead_owner = np.full(_TABLE_SIZE, -1, dtype=np.int64)
+    behind_owner = tables[0]
+    behind_slot = tables[1]
+    ahead_owner = tables[2]
     for p in range(start.shape[0] - 1):
         lo = start[p]
         hi = start[p + 1]
@@ -396,9 +409,9 @@ def _count_corner(ahead, behind, lo, hi, s, p, counts, examples):  # pragma: no 
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _face_cross_kernel(points, faces):  # pragma: no cover - compiled
-    """``(b − a) × (c − a)`` of every face, with the operations (and bits) of ``np.cross``."""
-    out = np.empty((faces.shape[0], 3))
+def _face_cross_kernel(points, faces, out):  # pragma: no cover - compiled
+    """Write ``(b − a) × (c − a)`` of every face to ``out`` (m, 3), with the operations (and
+    bits) of ``np.cross``."""
     for t in range(faces.shape[0]):
         a = faces[t, 0]
         b = faces[t, 1]
@@ -412,7 +425,6 @@ def _face_cross_kernel(points, faces):  # pragma: no cover - compiled
         out[t, 0] = u1 * v2 - u2 * v1
         out[t, 1] = u2 * v0 - u0 * v2
         out[t, 2] = u0 * v1 - u1 * v0
-    return out
 
 
 def face_cross(vertices: ArrayLike, faces: ArrayLike) -> np.ndarray:
@@ -423,10 +435,10 @@ def face_cross(vertices: ArrayLike, faces: ArrayLike) -> np.ndarray:
     ``np.cross(v[f[:, 1]] − v[f[:, 0]], v[f[:, 2]] − v[f[:, 0]])``, bit for bit,
     in one compiled pass.
     """
-    return _face_cross_kernel(
-        np.ascontiguousarray(vertices, dtype=np.float64),
-        np.ascontiguousarray(faces, dtype=np.intp).reshape(-1, 3),
-    )
+    f = np.ascontiguousarray(faces, dtype=np.intp).reshape(-1, 3)
+    out = np.empty((f.shape[0], 3))
+    _face_cross_kernel(np.ascontiguousarray(vertices, dtype=np.float64), f, out)
+    return out
 
 
 def face_normals(vertices: ArrayLike, faces: ArrayLike) -> np.ndarray:

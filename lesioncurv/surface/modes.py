@@ -535,14 +535,18 @@ def _keep_detail(
     """
     # One compiled pass over the fine grid instead of np.gradient's three
     # volumes and their normalised stack (same formulas, same order).
-    return _detail_union(
+    unsmoothed = np.ascontiguousarray(unsmoothed, dtype=np.float64)
+    result = np.empty_like(unsmoothed)  # here: an allocation in a kernel is compiled code
+    _detail_union(
         np.ascontiguousarray(smoothed, dtype=np.float64),
-        np.ascontiguousarray(unsmoothed, dtype=np.float64),
+        unsmoothed,
         np.asarray(spacing, dtype=np.float64),
         np.asarray(fine_spacing, dtype=np.float64),
         float(margin),
         0.25 * float(fine_spacing.min()),
+        result,
     )
+    return result
 
 
 @njit(cache=True, error_model="numpy")
@@ -553,8 +557,10 @@ def _detail_union(
     fine_spacing: np.ndarray,
     margin: float,
     width: float,
-) -> np.ndarray:
-    """Return the smooth maximum of ``smoothed`` and the eroded ``unsmoothed`` (see _keep_detail).
+    result: np.ndarray,
+) -> None:
+    """Write the smooth maximum of ``smoothed`` and the eroded ``unsmoothed`` to ``result``
+    (see _keep_detail).
 
     Per node: the unsmoothed field's own normal (its gradient, normalised —
     across a spicule, not along the body), the support function of the voxel
@@ -563,7 +569,6 @@ def _detail_union(
     where body and spicule meet, so relaxation cannot fold it).
     """
     nx, ny, nz = unsmoothed.shape
-    result = np.empty_like(unsmoothed)
     for i in range(nx):
         for j in range(ny):
             for k in range(nz):
@@ -580,7 +585,6 @@ def _detail_union(
                 body = smoothed[i, j, k]
                 blend = min(max(0.5 + 0.5 * (body - detail) / width, 0.0), 1.0)
                 result[i, j, k] = detail + blend * (body - detail) + width * blend * (1.0 - blend)
-    return result
 
 
 def _taubin(

@@ -73,17 +73,25 @@ def _sample_point(
 
 
 @njit(cache=True, error_model="numpy")
-def _sample_trilinear(field: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return :func:`_sample_point`'s values ``(k,)`` and gradients ``(k, 3)`` at ``points``."""
-    count = points.shape[0]
-    values = np.empty(count)
-    gradients = np.empty((count, 3))
-    for p in range(count):
+def _trilinear_kernel(
+    field: np.ndarray, points: np.ndarray, values: np.ndarray, gradients: np.ndarray
+) -> None:
+    """Write :func:`_sample_point`'s values ``(k,)`` and gradients ``(k, 3)`` at ``points``."""
+    for p in range(points.shape[0]):
         value, g0, g1, g2 = _sample_point(field, points[p, 0], points[p, 1], points[p, 2])
         values[p] = value
         gradients[p, 0] = g0
         gradients[p, 1] = g1
         gradients[p, 2] = g2
+
+
+def _sample_trilinear(field: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the trilinear values ``(k,)`` and gradients ``(k, 3)`` of ``field`` at ``points``
+    (k, 3) in index units (the outputs allocated here: an allocation in a kernel is
+    compiled code of its own)."""
+    values = np.empty(points.shape[0])
+    gradients = np.empty((points.shape[0], 3))
+    _trilinear_kernel(field, points, values, gradients)
     return values, gradients
 
 

@@ -24,17 +24,22 @@ _TAUBIN_MU = -0.53
 
 @njit(cache=True)
 def _neighbour_lists(
-    start: np.ndarray, ahead: np.ndarray, behind: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Return CSR ``(indptr, indices)`` of each vertex's distinct neighbours, sorted.
+    start: np.ndarray,
+    ahead: np.ndarray,
+    behind: np.ndarray,
+    indptr: np.ndarray,
+    indices: np.ndarray,
+) -> int:
+    """Write CSR ``(indptr, indices)`` of each vertex's distinct neighbours, sorted; return
+    how many ``indices`` are used.
 
     From the corners sorted by vertex (:func:`lesioncurv.mesh.sort_corners`):
     each row gathers its corners' two other vertices, then a sort and
     de-duplication of every (short) row: no global sort of all the edges.
+    ``indptr`` (n + 1,, zeros on entry) and ``indices`` (twice the slots) come from the
+    caller: an allocation in a kernel is compiled code of its own.
     """
     n_vertices = start.shape[0] - 1
-    indptr = np.zeros(n_vertices + 1, dtype=np.int64)
-    indices = np.empty(2 * ahead.shape[0], dtype=np.int64)
     size = 0
     for v in range(n_vertices):
         # the row is gathered where its output goes (everything after ``size`` is free)
@@ -58,12 +63,15 @@ def _neighbour_lists(
                 indices[size] = indices[position]
                 size += 1
         indptr[v + 1] = size
-    return indptr, indices[:size]
+    return size
 
 
 def umbrella_operator(faces: np.ndarray, n_vertices: int) -> sparse.csr_matrix:
     """Return the row-normalised vertex adjacency matrix (mean of the 1-ring neighbours)."""
-    indptr, indices = _neighbour_lists(*sort_corners(faces, n_vertices))
+    start, ahead, behind = sort_corners(faces, n_vertices)
+    indptr = np.zeros(n_vertices + 1, dtype=np.int64)
+    indices = np.empty(2 * ahead.shape[0], dtype=np.int64)
+    indices = indices[: _neighbour_lists(start, ahead, behind, indptr, indices)]
     # Each edge counts once however many faces hold it.
     degree = np.diff(indptr)
     data = np.repeat(1.0 / np.maximum(degree, 1.0), degree)
@@ -71,10 +79,11 @@ def umbrella_operator(faces: np.ndarray, n_vertices: int) -> sparse.csr_matrix:
 
 
 @njit(cache=True, error_model="numpy")
-def _folded_faces(normals: np.ndarray, before: np.ndarray, reference: np.ndarray) -> np.ndarray:
-    """Return which faces fold, given their cross products now and before (see
+def _folded_faces(
+    normals: np.ndarray, before: np.ndarray, reference: np.ndarray, folded: np.ndarray
+) -> None:
+    """Write which faces fold to ``folded``, given their cross products now and before (see
     :func:`revert_folds`)."""
-    folded = np.empty(normals.shape[0], dtype=np.bool_)
     for f in range(normals.shape[0]):
         n0, n1, n2 = normals[f, 0], normals[f, 1], normals[f, 2]
         b0, b1, b2 = before[f, 0], before[f, 1], before[f, 2]
@@ -84,7 +93,6 @@ def _folded_faces(normals: np.ndarray, before: np.ndarray, reference: np.ndarray
             or n0 * reference[f, 0] + n1 * reference[f, 1] + n2 * reference[f, 2] <= 0.0
             or np.sqrt(n0 * n0 + n1 * n1 + n2 * n2) < 1e-3 * area_before
         )
-    return folded
 
 
 #: The (unnormalised) normal ``(b - a) × (c - a)`` of every face: the old name of
@@ -136,9 +144,10 @@ def revert_folds_with_normals(
     faces = np.ascontiguousarray(faces, dtype=np.int64)
     reference_normals = np.ascontiguousarray(reference_normals, dtype=np.float64)
     positions = np.array(proposed, dtype=np.float64, copy=True)
+    folded = np.empty(faces.shape[0], dtype=np.bool_)
     for _ in range(int(attempts)):
         normals = face_cross(positions, faces)
-        folded = _folded_faces(normals, previous_normals, reference_normals)
+        _folded_faces(normals, previous_normals, reference_normals, folded)
         if not np.any(folded):
             return positions, normals
         moved_back = np.zeros(len(positions), dtype=bool)

@@ -37,10 +37,12 @@ __all__ = [
 
 
 @njit(cache=True)
-def _count_cycles(successor: np.ndarray, vertex_of: np.ndarray, n_vertices: int) -> np.ndarray:
-    """Return, per vertex, how many cycles of the permutation ``successor`` start at its corners."""
-    fans = np.zeros(n_vertices, dtype=np.int64)
-    seen = np.zeros(len(successor), dtype=np.bool_)
+def _count_cycles(
+    successor: np.ndarray, vertex_of: np.ndarray, fans: np.ndarray, seen: np.ndarray
+) -> None:
+    """Add, per vertex, how many cycles of the permutation ``successor`` start at its corners
+    to ``fans`` (zeros on entry); ``seen`` (False on entry) is scratch of ``successor``'s
+    length (from the caller: an allocation in a kernel is compiled code of its own)."""
     for start in range(len(successor)):
         if seen[start]:
             continue
@@ -49,21 +51,21 @@ def _count_cycles(successor: np.ndarray, vertex_of: np.ndarray, n_vertices: int)
         while not seen[corner]:
             seen[corner] = True
             corner = successor[corner]
-    return fans
 
 
 @njit(cache=True)
-def _reverse_edges(start: np.ndarray, corner: np.ndarray, ahead: np.ndarray) -> np.ndarray:
-    """Return, per directed edge ``3f+i`` (corner i to corner i+1 of face f), its reverse edge.
+def _reverse_edges(
+    start: np.ndarray, corner: np.ndarray, ahead: np.ndarray, reverse: np.ndarray
+) -> bool:
+    """Write, per directed edge ``3f+i`` (corner i to corner i+1 of face f), its reverse edge
+    to ``reverse``; return whether every directed edge occurs once and its reverse occurs
+    too (then each undirected edge is in two faces, once each way; else ``reverse`` is
+    incomplete).
 
     From the corners sorted by vertex (:func:`lesioncurv.mesh.sort_corners_into`:
-    the edges grouped by tail, ``corner`` their ids, ``ahead`` their heads).
-    Returns an empty array unless every directed edge occurs once and its
-    reverse occurs too (then each undirected edge is in two faces, once each
-    way). Each edge's reverse is looked up among the few edges leaving its
-    head: no global sort.
+    the edges grouped by tail, ``corner`` their ids, ``ahead`` their heads). Each
+    edge's reverse is looked up among the few edges leaving its head: no global sort.
     """
-    reverse = np.empty(corner.shape[0], dtype=np.int64)
     for tail in range(start.shape[0] - 1):
         for position in range(start[tail], start[tail + 1]):
             head = ahead[position]
@@ -77,8 +79,8 @@ def _reverse_edges(start: np.ndarray, corner: np.ndarray, ahead: np.ndarray) -> 
                     found += 1
                     reverse[corner[position]] = corner[other]
             if same != 1 or found != 1:
-                return np.empty(0, dtype=np.int64)
-    return reverse
+                return False
+    return True
 
 
 def _fans_of_oriented_manifold(faces: np.ndarray, n_vertices: int) -> np.ndarray | None:
@@ -93,13 +95,17 @@ def _fans_of_oriented_manifold(faces: np.ndarray, n_vertices: int) -> np.ndarray
     # the surface checks' counting sort (compiled once for both) groups the edges by tail
     corner = np.empty(3 * faces.shape[0], dtype=corner_index_type(faces.shape[0], n))
     ahead, behind = np.empty_like(corner), np.empty_like(corner)
-    partner = _reverse_edges(sort_corners_into(faces, n, ahead, behind, corner), corner, ahead)
-    if len(partner) == 0:
+    partner = np.empty(corner.shape[0], dtype=np.int64)
+    if not _reverse_edges(
+        sort_corners_into(faces, n, ahead, behind, corner), corner, ahead, partner
+    ):
         return None
     # Corner 3f+i (vertex v, the tail of edge 3f+i towards b): its successor
     # is v's corner in the face of edge (b, v), the corner after that edge's tail.
     successor = (partner // 3) * 3 + (partner % 3 + 1) % 3
-    return _count_cycles(successor, faces.reshape(-1), n_vertices)
+    fans = np.zeros(n, dtype=np.int64)
+    _count_cycles(successor, faces.reshape(-1), fans, np.zeros(len(successor), dtype=np.bool_))
+    return fans
 
 
 def fans_per_vertex(faces: np.ndarray, n_vertices: int) -> np.ndarray:
