@@ -303,6 +303,7 @@ def _median_h_error_of_ball(vertices, faces) -> float:
 
 def test_edge_flips_and_spline_projection_lower_curvature_noise_on_an_exact_field():
     """sdf_gauss_spicules' regular triangles: no voxels, so the gain is the mesh's alone."""
+    # flips=True also runs the centroidal relaxation (it needs the flipped fans).
     from lesioncurv.mesh import euler_characteristic
     from lesioncurv.surface.modes import _regular_zero_set, _relaxed_zero_set
 
@@ -320,9 +321,10 @@ def test_edge_flips_and_spline_projection_lower_curvature_noise_on_an_exact_fiel
             signed_volume(vertices, faces), rel=1e-3
         )
         errors[flips, order] = _median_h_error_of_ball(regular, triangles)
-    # Measured: 2.8 % relaxed marching cubes; 2.5 % flips, 2.2 % spline, 1.3 % both.
+    # Measured: 2.8 % relaxed marching cubes; flips and centroidal relaxation 2.0 %, spline
+    # projection 2.2 %, all 0.67 %.
     assert errors[True, 1] < plain and errors[False, 3] < plain
-    assert errors[True, 3] < 0.6 * plain
+    assert errors[True, 3] < 0.4 * plain
 
 
 def test_flip_edges_keeps_the_manifold_and_follows_the_field():

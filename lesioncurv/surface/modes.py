@@ -36,6 +36,7 @@ from lesioncurv.surface.levelset import (
 from lesioncurv.surface.marching import binary_surface, level_set_surface
 from lesioncurv.surface.regularize import (
     against_field,
+    centroidal_relaxation,
     field_normals,
     flip_edges,
     keep_field_orientation,
@@ -258,7 +259,8 @@ def _regular_zero_set(
     """Return :func:`_relaxed_zero_set`'s mesh with regular triangles on a smooth zero set.
 
     ``edge_flips``: valence and Delaunay flips guided by the field normal,
-    then the relaxation again on the new fans (not at tips);
+    then the relaxation again on the new fans and a centroidal one (not at
+    tips);
     ``projection_order`` 3: the vertices are moved onto a level set of the
     field's cubic spline, not the trilinear zero set
     (:mod:`lesioncurv.surface.regularize`; docs/surfaces.md, "Mesh
@@ -276,10 +278,15 @@ def _regular_zero_set(
         if flipped:
             relaxed = _relaxed(vertices, faces, sampler, fine_spacing, relax_iterations)
             # A second relaxation would pull spicule tips in: smooth parts only.
-            tips = ~smooth_vertices(faces, normals, len(vertices))
-            relaxed[tips] = vertices[tips]
+            smooth = smooth_vertices(faces, normals, len(vertices))
+            relaxed[~smooth] = vertices[~smooth]
             vertices = keep_field_orientation(
                 vertices, relaxed, faces, fine_spacing, vertex_normals=normals
+            )
+            near_tip = np.zeros(len(vertices), dtype=bool)
+            near_tip[faces[(~smooth[faces]).any(axis=1)].reshape(-1)] = True
+            vertices = centroidal_relaxation(
+                sampler, vertices, faces, fine_spacing, vertex_normals=normals, movable=~near_tip
             )
     if projection_order == 3:
         vertices = spline_projection(field, vertices, faces, fine_spacing, vertex_normals=normals)
@@ -701,7 +708,8 @@ class SdfGaussSpiculesOptions(SdfGaussOptions):
     edge_flips: bool = flag(
         True,
         "after relaxation, flip edges towards valence 6 and Delaunay triangles that follow the "
-        "field normal, then relax again (regular fans: less curvature noise)",
+        "field normal, then relax again and towards the fans' centroids (even triangles: less "
+        "curvature noise)",
     )
     projection_order: int = choice(
         3,

@@ -1,16 +1,17 @@
-"""Regular triangles on a level-set mesh: edge flips and a smooth re-projection.
+"""Regular triangles on a level-set mesh: edge flips, centroidal relaxation, spline projection.
 
 Marching cubes connects the vertices of each cube in one of a few fixed
 patterns, so its triangulation has vertices of valence 4 to 9 and long thin
 triangles wherever the level passes near a grid node; tangential relaxation
-(:mod:`lesioncurv.surface.remesh`) evens out the triangle sizes but keeps that
+(:mod:`lesioncurv.surface.remesh`) evens out the edge lengths but keeps that
 connectivity. Per-vertex curvature estimates amplify positional noise most on
 irregular fans. Measured on the exact signed distance of a 10 mm ball at 1 mm
 nodes, triangular H, area-weighted median |error| (RMSE): vertices put on the
-true sphere, 2.2 % (4.6 %) on the relaxed marching-cubes mesh, 1.4 % (3.2 %)
-after the flips below (valences 5–7 only), 0.3 % on an icosphere of the same
-edge length; vertices on the trilinear zero set, 2.8 % (4.7 %), 2.5 % (4.0 %)
-flipped; on the spline's zero set, flipped: 1.3 % (3.2 %).
+true sphere, 2.2 % (4.6 %) on the relaxed marching-cubes mesh, 0.7 % (1.5 %)
+after the flips and the centroidal relaxation below (valences 5–7 only),
+0.3 % on an icosphere of the same edge length; vertices on the trilinear zero
+set, 2.8 % (4.7 %) and 2.0 % (3.1 %); on the spline's level set, 0.67 %
+(1.6 %).
 
 - :func:`flip_edges` flips an edge when that lowers ``Σ (valence − 6)²`` over
   its four vertices, or leaves it equal and the two triangles violate the
@@ -20,6 +21,9 @@ flipped; on the spline's zero set, flipped: 1.3 % (3.2 %).
   both new triangles lie within 60° of the field normal and no vertex drops
   below valence 4. A flip keeps the vertices, the vertex, edge and face
   counts (so the Euler characteristic), closedness and orientation.
+- :func:`centroidal_relaxation` moves vertices towards the area-weighted
+  centroids of their fans, in the tangent plane, back onto the zero set:
+  even triangle areas.
 - :func:`spline_projection` moves each vertex onto a level set of the
   field's cubic B-spline interpolant. Marching cubes and relaxation place the
   vertices on the *trilinear* zero set, which is only C⁰ across grid cells:
@@ -39,6 +43,7 @@ from lesioncurv.surface.topology import signed_volume, surface_area
 
 __all__ = [
     "against_field",
+    "centroidal_relaxation",
     "field_normals",
     "flip_edges",
     "keep_field_orientation",
@@ -57,6 +62,8 @@ _SMOOTH_COSINE = 0.9
 #: Lowest valence a flip may leave (a valence-3 vertex is a spike for curvature).
 _MIN_VALENCE = 4
 _FLIP_PASSES = 8
+#: Sweeps of :func:`centroidal_relaxation`.
+_CENTROIDAL_SWEEPS = 10
 # Angle-sum margin of the Delaunay test (no flip back and forth on ties).
 _DELAUNAY_MARGIN = 1e-9
 # Cube side, in nodes, kept round the vertices when the field is cropped for the
@@ -120,8 +127,17 @@ def _ring_set(
 @njit(cache=True, error_model="numpy")
 def _corner(points: np.ndarray, apex: int, p: int, q: int) -> tuple[float, float, float, float]:
     """Return ``(p − apex) × (q − apex)`` and ``(p − apex) · (q − apex)``."""
-    u = points[p] - points[apex]
-    w = points[q] - points[apex]
+    # Tuples, not array slices: no allocation in this innermost helper.
+    u = (
+        points[p, 0] - points[apex, 0],
+        points[p, 1] - points[apex, 1],
+        points[p, 2] - points[apex, 2],
+    )
+    w = (
+        points[q, 0] - points[apex, 0],
+        points[q, 1] - points[apex, 1],
+        points[q, 2] - points[apex, 2],
+    )
     return (
         u[1] * w[2] - u[2] * w[1],
         u[2] * w[0] - u[0] * w[2],
@@ -330,6 +346,70 @@ def spline_projection(
     level = (signed_volume(points, faces) - volume) / surface_area(points, faces)
     projected = projected_to(level, projected) + offset
     return keep_field_orientation(vertices, projected, faces, metric, vertex_normals=vertex_normals)
+
+
+def centroidal_relaxation(
+    sampler: FieldSampler,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    metric: np.ndarray,
+    *,
+    vertex_normals: np.ndarray,
+    movable: np.ndarray,
+    iterations: int = _CENTROIDAL_SWEEPS,
+    step: float = 0.5,
+) -> np.ndarray:
+    """Return ``vertices`` (index units) after tangential sweeps towards their fans' centroids.
+
+    Each sweep moves every ``movable`` vertex ``step`` of the way towards the
+    area-weighted mean of its triangles' centroids, within the tangent plane
+    of the field, then back onto the trilinear zero set (two Newton steps):
+    a discrete centroidal Voronoi relaxation, which evens out triangle
+    *areas* where the umbrella operator of the relaxation evens out edge
+    lengths. No vertex moves more than one node (the smallest spacing) from
+    where it started; a move that would fold a face, against its normal or
+    the field's (``vertex_normals``), is undone.
+    """
+    start = vertices * metric
+    points = start.copy()
+    n_vertices = len(vertices)
+    corners = faces.reshape(-1)
+    bound = float(metric.min())
+    for _ in range(int(iterations)):
+        a, b, c = points[faces[:, 0]], points[faces[:, 1]], points[faces[:, 2]]
+        cross = face_cross(points, faces)
+        area = 0.5 * np.sqrt(np.einsum("ij,ij->i", cross, cross))
+        weight = np.bincount(corners, weights=np.repeat(area, 3), minlength=n_vertices)
+        centroid = (a + b + c) / 3.0
+        target = (
+            np.stack(
+                [
+                    np.bincount(
+                        corners,
+                        weights=np.repeat(area * centroid[:, axis], 3),
+                        minlength=n_vertices,
+                    )
+                    for axis in range(3)
+                ],
+                axis=1,
+            )
+            / np.maximum(weight, 1e-300)[:, None]
+        )
+        normal = field_normals(sampler, points / metric, metric)
+        move = target - points
+        move -= np.einsum("ij,ij->i", move, normal)[:, None] * normal
+        move[~movable] = 0.0
+        proposed = sampler.project((points + step * move) / metric) * metric
+        shift = proposed - start
+        length = np.sqrt(np.einsum("ij,ij->i", shift, shift))
+        proposed = start + shift * np.minimum(1.0, bound / np.maximum(length, 1e-12))[:, None]
+        points = (
+            keep_field_orientation(
+                points / metric, proposed / metric, faces, metric, vertex_normals=vertex_normals
+            )
+            * metric
+        )
+    return points / metric
 
 
 def smooth_vertices(faces: np.ndarray, vertex_normals: np.ndarray, n_vertices: int) -> np.ndarray:
