@@ -468,6 +468,40 @@ def markdown_table(table: pd.DataFrame, task: str, stratum: str) -> str:
     return "\n".join(lines)
 
 
+def reader_agreement(
+    rows: pd.DataFrame, *, tasks: Sequence[Task] = TASKS, min_readers: int = 3
+) -> pd.DataFrame:
+    """Return, per task, the ROC AUC of one reader's own rating as a score: the labels' ceiling.
+
+    For every nodule with at least ``min_readers`` annotations, the first
+    reader's rating (lowest ``annotation_id``) scores two labels: the median of
+    the *other* readers' ratings (how well a radiologist predicts colleagues)
+    and the median of *all* its readers' ratings (the study's own label, which
+    includes that reader). A model reading one reader's mask cannot be expected
+    to beat the first by much; it is the reference for the tables' AUCs.
+    """
+    key = list(NODULE_KEY)
+    order = rows.iloc[np.lexsort([pd.to_numeric(rows["annotation_id"]).to_numpy()])]
+    order = order.sort_values(key, kind="stable")
+    found = []
+    for task in tasks:
+        ratings = order.groupby(key, sort=True)[task.rating].agg(list)
+        ratings = ratings[ratings.map(len) >= min_readers]
+        first = ratings.map(lambda r: float(r[0]))
+        row: dict[str, Any] = {"task": task.name, "n_nodules": len(ratings)}
+        for label, medians in (
+            ("others", ratings.map(lambda r: float(np.median(r[1:])))),
+            ("all", ratings.map(lambda r: float(np.median(r)))),
+        ):
+            y = task.labels(medians)
+            known = y.notna().to_numpy()
+            row[f"n_positive_{label}"] = int(y[known].sum())
+            row[f"n_negative_{label}"] = int((y[known] == 0).sum())
+            row[f"auc_{label}"] = float(roc_auc_score(y[known], first[known]))
+        found.append(row)
+    return pd.DataFrame(found)
+
+
 def _mean_roc(cv: CVResult, grid: np.ndarray) -> np.ndarray:
     """Return the true-positive rate on ``grid`` averaged over the repeats' pooled ROCs."""
     rates = [np.interp(grid, *roc_curve(cv.y, scores)[:2]) for scores in cv.oof_scores]
@@ -583,6 +617,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     for (task, stratum), part in table.groupby(["task", "stratum"], sort=False):
         counts = f"{part['n_positive'].iloc[0]} positive / {part['n_negative'].iloc[0]} negative"
         text += ["", f"### {task}, {stratum} ({counts})", "", markdown_table(table, task, stratum)]
+    agreement = reader_agreement(rows, tasks=tasks)
+    agreement.to_csv(out / "readers.csv", index=False, float_format="%.4f")
+    text += ["", "### reference: one reader's own rating as the score", ""]
+    text += [
+        f"- {r.task} ({r.n_nodules} nodules with ≥ 3 readers): AUC {r.auc_others:.3f} against "
+        f"the other readers' median ({r.n_positive_others} / {r.n_negative_others}), "
+        f"{r.auc_all:.3f} against all readers' median ({r.n_positive_all} / {r.n_negative_all})"
+        for r in agreement.itertuples()
+    ]
     (out / "results.md").write_text("\n".join(text) + "\n")
     print("\n".join(text))
     if args.figure:

@@ -135,3 +135,17 @@ def test_study_runs_and_finds_the_informative_column():
     assert all(cv.fold_auc.shape == (6,) for cv in results.values())
     text = study.markdown_table(table, "spiculation", "all")
     assert "`compact`" in text and "boosting AUC" in text
+
+
+def test_reader_agreement_scores_one_reader_against_the_others():
+    rows = _rows(n_patients=60, seed=2)
+    agreement = study.reader_agreement(rows).set_index("task")
+    nodules = rows.groupby(list(study.NODULE_KEY)).size()
+    assert agreement.loc["spiculation", "n_nodules"] == int((nodules >= 3).sum())
+    # The synthetic readers agree on spiculated or not (1 vs 3..5): a perfect score.
+    assert agreement.loc["spiculation", "auc_others"] == 1.0
+    assert agreement.loc["spiculation", "auc_all"] == 1.0
+    # Their malignancy ratings are independent draws: about chance against the others.
+    assert 0.3 < agreement.loc["malignancy", "auc_others"] < 0.7
+    # Against a median that includes the reader, the reader's own rating looks better.
+    assert agreement.loc["malignancy", "auc_all"] > agreement.loc["malignancy", "auc_others"]
