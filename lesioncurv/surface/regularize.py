@@ -213,19 +213,26 @@ def _wants_flip(
 # C901 allowed (a numba kernel): one serial sweep over the edges with its skip
 # conditions and the ring updates of a flip, kept as one compiled loop
 def _flip_kernel(  # noqa: C901
-    points: np.ndarray, faces: np.ndarray, normals: np.ndarray, passes: int
-) -> tuple[np.ndarray, int]:
-    """Return the flipped faces (a copy) and the number of flips (see :func:`flip_edges`)."""
-    faces = faces.copy()
-    n_vertices = points.shape[0]
-    neighbours = np.full((n_vertices, _MAX_VALENCE), -1, dtype=np.int64)
-    owner = np.full((n_vertices, _MAX_VALENCE), -1, dtype=np.int64)
-    count = np.zeros(n_vertices, dtype=np.int64)
+    points: np.ndarray,
+    faces: np.ndarray,
+    normals: np.ndarray,
+    passes: int,
+    neighbours: np.ndarray,
+    owner: np.ndarray,
+    count: np.ndarray,
+) -> int:
+    """Flip ``faces`` in place and return the number of flips (see :func:`flip_edges`).
+
+    ``neighbours`` and ``owner`` (int64, ``(n_vertices, _MAX_VALENCE)``) and
+    ``count`` (int64 zeros, ``(n_vertices,)``) are the caller's scratch for
+    the vertex rings: the kernel allocates nothing (every allocation is
+    compiled code of its own).
+    """
     for face in range(faces.shape[0]):
         for corner in range(3):
             v = faces[face, corner]
             if count[v] >= _MAX_VALENCE - 2:
-                return faces, 0
+                return 0  # nothing flipped yet: the faces are as given
             _ring_set(neighbours, owner, count, v, faces[face, (corner + 1) % 3], face)
     total = 0
     for _ in range(passes):
@@ -265,7 +272,7 @@ def _flip_kernel(  # noqa: C901
         total += flipped
         if flipped == 0:
             break
-    return faces, total
+    return total
 
 
 def flip_edges(
@@ -289,11 +296,16 @@ def flip_edges(
     alone (a mirrored lesion, meshed in its canonical orientation, gets the
     same flips).
     """
-    flipped, count = _flip_kernel(
+    flipped = np.array(faces, dtype=np.int64, order="C", copy=True)
+    n_vertices = len(points)
+    count = _flip_kernel(
         np.ascontiguousarray(points, dtype=np.float64),
-        np.ascontiguousarray(faces, dtype=np.int64),
+        flipped,
         np.ascontiguousarray(normals, dtype=np.float64),
         int(passes),
+        np.full((n_vertices, _MAX_VALENCE), -1, dtype=np.int64),
+        np.full((n_vertices, _MAX_VALENCE), -1, dtype=np.int64),
+        np.zeros(n_vertices, dtype=np.int64),
     )
     return flipped, int(count)
 
