@@ -169,10 +169,10 @@ def check_edges(
     boundary = np.empty(n, dtype=np.bool_)
     counts = np.zeros(4, dtype=np.int64)
     examples = np.full((3, 3), -1, dtype=np.int64)
-    # the scan's hash tables: owners -1 (rows 0 and 2), slots 0 (row 1)
-    tables = np.full((3, _TABLE_SIZE), -1, dtype=np.int64)
-    tables[1] = 0
-    _scan_corners(start, ahead, behind, boundary, counts, examples, tables)
+    # the scan's hash tables: key owners -1, slots 0
+    owners = np.full((2, _TABLE_SIZE), -1, dtype=np.int64)
+    slots = np.zeros(_TABLE_SIZE, dtype=np.int64)
+    _scan_corners(start, ahead, behind, boundary, counts, examples, owners[0], slots, owners[1])
     if counts[3]:  # the scan saw a face repeat a vertex: find them (rare, so numpy)
         repeated = np.flatnonzero(
             (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
@@ -306,7 +306,9 @@ _TABLE_SIZE = 1024
 
 
 @njit(cache=True, nogil=True)
-def _scan_corners(start, ahead, behind, boundary, counts, examples, tables):  # pragma: no cover
+def _scan_corners(  # pragma: no cover - compiled
+    start, ahead, behind, boundary, counts, examples, behind_owner, behind_slot, ahead_owner
+):
     """Judge every edge from the corners of its vertices; write ``boundary``; count defects.
 
     Corner s of vertex p (face p → a → b) holds the half-edges p → a and
@@ -324,14 +326,11 @@ def _scan_corners(start, ahead, behind, boundary, counts, examples, tables):  # 
     repeat a vertex index (a corner whose face's next or previous vertex is
     its own: the other counts mean nothing then); ``examples`` rows hold
     the first repeated face's vertices and the first edge of each kind.
-    ``tables`` (3, :data:`_TABLE_SIZE`) are the hash tables, from the caller (no
-    allocation to compile): the vertex that last used a ``behind`` key (-1 on
+    The hash tables (:data:`_TABLE_SIZE` each) come from the caller (no allocation
+    or slicing to compile): the vertex that last used a ``behind`` key (-1 on
     entry), its slot, and the vertex that last used an ``ahead`` key (-1).
     """
     mask = _TABLE_SIZE - 1
-    behind_owner = tables[0]
-    behind_slot = tables[1]
-    ahead_owner = tables[2]
     for p in range(start.shape[0] - 1):
         lo = start[p]
         hi = start[p + 1]

@@ -507,7 +507,7 @@ def _corner_in_frame(c, vdir, phi_flat, e1x, e1y, e1z, e2x, e2y, e2z):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def vertex_directions(start, corner, vdir, phi, degen, vn, lo, hi, kept, out):
+def vertex_directions(start, corner, vdir, phi_flat, degen, vn, lo, hi, kept, out):
     """Write the unit principal directions of the vertices lo:hi to ``out`` (n, 3) (Eq. 22).
 
     Per vertex p, in its tangent frame (:func:`tangent_frame` of ``vn[p]``), over
@@ -517,11 +517,11 @@ def vertex_directions(start, corner, vdir, phi, degen, vn, lo, hi, kept, out):
     ``φ'_tp s_t v_t``; pass 2 signs each by that sum and sums again; the
     direction is that sum, normalised (the reference where it vanishes).
 
-    ``kept`` (3, the largest valence) is the caller's scratch for one vertex's
-    corners in its frame (x, y, φ'): no allocation here, and no second copy of
-    the corner loop for vertices with more corners than a fixed scratch holds
-    (a fifth less to compile, the same bits)."""
-    phi_flat = phi.reshape(-1)
+    ``phi_flat`` is φ' (m, 3) raveled and ``kept`` (3, the largest valence) the
+    caller's scratch for one vertex's corners in its frame (x, y, φ'): no
+    reshape or allocation here (each is compiled code of its own), and no second
+    copy of the corner loop for vertices with more corners than a fixed scratch
+    holds (a third less to compile, the same bits)."""
     for p in range(lo, hi):
         e1x, e1y, e1z, e2x, e2y, e2z = tangent_frame(vn[p, 0], vn[p, 1], vn[p, 2])
         c2 = 0.0

@@ -142,8 +142,8 @@ def _vertex_directions(
 
     def vertex_pass(index: int, lo: int, hi: int) -> None:
         _k.vertex_directions(
-            start, corner, face_directions, geom.projected_tip_angles, geom.degenerate,
-            geom.vertex_normals, lo, hi, kept[index], out,
+            start, corner, face_directions, geom.projected_tip_angles.reshape(-1),
+            geom.degenerate, geom.vertex_normals, lo, hi, kept[index], out,
         )  # fmt: skip
 
     run_split(vertex_pass, ranges)

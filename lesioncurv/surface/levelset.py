@@ -46,14 +46,15 @@ _GAUSSIAN_TRUNCATE = 4.0
 
 @njit(cache=True, error_model="numpy")
 def _lower_envelope(
-    values: np.ndarray, step: float, out: np.ndarray, nodes: np.ndarray, bounds: np.ndarray
+    values: np.ndarray, n: int, step: float, out: np.ndarray, nodes: np.ndarray, bounds: np.ndarray
 ) -> None:
-    """Write ``min_p (step·(q − p))² + values[p]`` for every q (one line, inf = no feature).
+    """Write ``min_p (step·(q − p))² + values[p]`` for every q < n (one line, inf = no feature).
 
-    Felzenszwalb & Huttenlocher's lower envelope of parabolas; ``nodes`` and
-    ``bounds`` are scratch arrays of at least ``n`` and ``n + 1`` entries.
+    Felzenszwalb & Huttenlocher's lower envelope of parabolas over the first
+    ``n`` entries of ``values`` and ``out`` (whole line buffers: a slice in a
+    kernel is compiled code of its own); ``nodes`` and ``bounds`` are scratch
+    arrays of at least ``n`` and ``n + 1`` entries.
     """
-    n = values.shape[0]
     count = 0
     for q in range(n):
         if np.isinf(values[q]):
@@ -144,12 +145,16 @@ def _squared_distance_to_background(  # noqa: C901
         for k in range(nz):
             for j in range(ny):
                 line[j] = squared[i, j, k]
-            _lower_envelope(line[:ny], spacing[1], out[:ny], nodes, bounds)
+            _lower_envelope(line, ny, spacing[1], out, nodes, bounds)
             for j in range(ny):
                 squared[i, j, k] = out[j]
         for j in range(ny):
-            _lower_envelope(squared[i, j, :], spacing[2], out[:nz], nodes, bounds)
-            for k in range(nz):  # elementwise: a slice assignment compiles a shape check
+            # copied in and out element by element: a slice or slice assignment
+            # compiles code of its own (a shape check)
+            for k in range(nz):
+                line[k] = squared[i, j, k]
+            _lower_envelope(line, nz, spacing[2], out, nodes, bounds)
+            for k in range(nz):
                 squared[i, j, k] = out[k]
 
 
