@@ -286,6 +286,10 @@ def test_warmup_command_compiles_into_the_cache_and_says_where(tmp_path):
     assert first.returncode == 0, first.stderr
     assert kernel_cache.COMPILE_NOTICE in first.stderr
     assert f"cache: {tmp_path / 'cache'}" in first.stderr
+    # every cached kernel costs compile time on an empty cache and a load on every start:
+    # the default configuration compiles 20 (and 3 helpers they call), issue 14
+    compiled = sorted(path.name for path in (tmp_path / "cache").rglob("*.nbi"))
+    assert 0 < len(compiled) <= 23, compiled
     second = subprocess.run(command, env=environment, capture_output=True, text=True)
     assert second.returncode == 0 and kernel_cache.COMPILE_NOTICE not in second.stderr
 
