@@ -205,8 +205,14 @@ def test_rows_without_a_sidecar_are_not_resumed(clean_run, tmp_path):
 
 
 def test_a_full_disk_leaves_rows_in_finishing_order_with_a_warning(tmp_path, monkeypatch, caplog):
-    cases_csv = make_cases(tmp_path, ["a_slow0.3.nii", "b.nii"])
+    cases_csv = make_cases(tmp_path, ["a.nii", "b.nii"])
     output = tmp_path / "features.csv"
+    assert run(cases_csv, output).all_ok
+    # The rows as a parallel batch leaves them when b finishes before a (which
+    # worker finishes first is timing, so the order is made here, not raced for).
+    header, *rows = output.read_text(encoding="utf-8").splitlines(keepends=True)
+    assert [r.split(",", 1)[0] for r in rows] == ["1_a", "2_b"]
+    output.write_text(header + rows[1] + rows[0], encoding="utf-8")
 
     class Full:
         free = 0
@@ -214,12 +220,12 @@ def test_a_full_disk_leaves_rows_in_finishing_order_with_a_warning(tmp_path, mon
     monkeypatch.setattr("lesioncurv.batch.csvio.shutil.disk_usage", lambda path: Full)
     with caplog.at_level(logging.WARNING, logger="lesioncurv.batch"):
         summary = run(cases_csv, output, jobs=2)
-    assert summary.all_ok
-    assert sorted(row["case_id"] for row in read_rows(output)) == ["1_a_slow0.3", "2_b"]
+    assert summary.skipped == 2
+    assert [row["case_id"] for row in read_rows(output)] == ["2_b", "1_a"]
     assert "no room for the reordered copy" in caplog.text
     monkeypatch.undo()
     assert run(cases_csv, output).skipped == 2  # the re-run reorders, nothing fails
-    assert [row["case_id"] for row in read_rows(output)] == ["1_a_slow0.3", "2_b"]
+    assert [row["case_id"] for row in read_rows(output)] == ["1_a", "2_b"]
 
 
 def test_a_failed_append_is_a_clear_error(tmp_path, monkeypatch):
