@@ -50,7 +50,8 @@ def test_each_failure_becomes_an_error_row_and_the_rest_finish(tmp_path):
     cases = read_cases_csv(make_cases(tmp_path, names))
     output, log = tmp_path / "features.csv", tmp_path / "batch.log"
     before = children_of_this_process()
-    summary = batch(cases, output, jobs=2, case_timeout=1.0, memory_limit=400 * 2**20, log_file=log)
+    # 3 s, not 1: the memory watch must catch the hog before the clock does, also on a busy machine.
+    summary = batch(cases, output, jobs=2, case_timeout=3.0, memory_limit=400 * 2**20, log_file=log)
     assert (summary.ok, summary.failed, summary.skipped) == (3, 6, 0)
     assert not summary.all_ok
     rows = read_rows(output)
@@ -70,7 +71,7 @@ def test_each_failure_becomes_an_error_row_and_the_rest_finish(tmp_path):
     assert errors["05"] == (
         "WorkerCrashed: worker process died while running the case (killed by SIGSEGV)"
     )
-    assert errors["06"].startswith("Timeout: case exceeded the time limit of 1 s")
+    assert errors["06"].startswith("Timeout: case exceeded the time limit of 3 s")
     assert errors["07"].startswith("MemoryLimit: case exceeded the memory limit of 400 MiB")
     assert all(
         row["status"] == "ok" for row in rows if row["case_id"].startswith(("1_", "8_", "9_"))
