@@ -112,14 +112,18 @@ def _size(text: str) -> int:
     return int(value)
 
 
-def _positive_int(text: str) -> int:
+def _integer_at_least(text: str, minimum: int) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be ≥ 1: {text!r}")
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"must be ≥ {minimum}: {text!r}")
     return value
+
+
+def _positive_int(text: str) -> int:
+    return _integer_at_least(text, 1)
 
 
 def _positive_float(text: str) -> float:
@@ -133,13 +137,7 @@ def _positive_float(text: str) -> float:
 
 
 def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be ≥ 0: {text!r}")
-    return value
+    return _integer_at_least(text, 0)
 
 
 def _add_config_options(parser: argparse.ArgumentParser) -> None:
