@@ -30,6 +30,8 @@ import sys
 import time
 from pathlib import Path
 
+from lesioncurv.datasets.lidc import parse_patients
+
 ALL_ANNOTATIONS = 6859
 TARGET_SECONDS = 600.0
 
@@ -76,8 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--copies", type=int, default=2, help="times every mask is listed")
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args(argv)
-    numbers = [int(n) for part in args.patients.split(",") for n in part.split("-")]
-    if max(numbers) > 500:
+    if max(last for _, last in parse_patients(args.patients)) > 500:
         parser.error("patients 0501-1012 are held out: choose within 1-500")
     shutil.rmtree(args.out, ignore_errors=True)
     lesioncurv = [sys.executable, "-m", "lesioncurv"]

@@ -59,6 +59,8 @@ from typing import Any
 
 import numpy as np
 
+from lesioncurv.datasets import lidc
+
 try:
     import pandas as pd
     from sklearn.ensemble import HistGradientBoostingClassifier
@@ -162,12 +164,8 @@ TASKS: tuple[Task, ...] = (
 
 
 def parse_patients(text: str) -> set[int]:
-    """Return the patient numbers of ``1-500`` or ``1-3,7`` (as ``lesioncurv lidc export``)."""
-    numbers: set[int] = set()
-    for part in text.split(","):
-        low, _, high = part.strip().partition("-")
-        numbers.update(range(int(low), int(high or low) + 1))
-    return numbers
+    """Return the patient numbers of ``1-500`` or ``1-3,7`` (``lesioncurv lidc export``'s rule)."""
+    return {n for first, last in lidc.parse_patients(text) for n in range(first, last + 1)}
 
 
 def patient_number(patient_id: str) -> int:
@@ -194,6 +192,15 @@ def load_rows(features_csv: str | Path, *, patients: set[int]) -> pd.DataFrame:
     return frame
 
 
+def readers_in_order(rows: pd.DataFrame) -> pd.DataFrame:
+    """Return the rows sorted by nodule, each nodule's annotations by increasing id.
+
+    A nodule's first row is then its first annotation (``--readers first``).
+    """
+    order = rows.iloc[np.lexsort([pd.to_numeric(rows["annotation_id"]).to_numpy()])]
+    return order.sort_values(list(NODULE_KEY), kind="stable")
+
+
 def nodule_table(rows: pd.DataFrame, *, tasks: Sequence[Task] = TASKS) -> pd.DataFrame:
     """Return one row per nodule: its first annotation's row, the readers' medians and labels.
 
@@ -206,8 +213,7 @@ def nodule_table(rows: pd.DataFrame, *, tasks: Sequence[Task] = TASKS) -> pd.Dat
     medians = grouped[[t.rating for t in tasks] + ["diameter_mm"]].median()
     medians.columns = [f"median_{c}" for c in medians.columns]
     medians["n_annotations"] = grouped.size()
-    order = rows.iloc[np.lexsort([pd.to_numeric(rows["annotation_id"]).to_numpy()])]
-    first = order.sort_values(key, kind="stable").drop_duplicates(key).set_index(key)
+    first = readers_in_order(rows).drop_duplicates(key).set_index(key)
     table = first.join(medians)
     labels = {f"y_{t.name}": t.labels(table[f"median_{t.rating}"]) for t in tasks}
     return pd.concat([table, pd.DataFrame(labels)], axis=1).reset_index()
@@ -481,8 +487,7 @@ def reader_agreement(
     to beat the first by much; it is the reference for the tables' AUCs.
     """
     key = list(NODULE_KEY)
-    order = rows.iloc[np.lexsort([pd.to_numeric(rows["annotation_id"]).to_numpy()])]
-    order = order.sort_values(key, kind="stable")
+    order = readers_in_order(rows)
     found = []
     for task in tasks:
         ratings = order.groupby(key, sort=True)[task.rating].agg(list)
