@@ -548,17 +548,25 @@ def euler_characteristic(faces: ArrayLike) -> int:
     return int(np.unique(f).size - n_edges + f.shape[0])
 
 
-def components(faces: ArrayLike, n_vertices: int) -> tuple[int, np.ndarray]:
+def components(
+    faces: ArrayLike, n_vertices: int, *, within: ArrayLike | None = None
+) -> tuple[int, np.ndarray]:
     """Return ``(count, labels)``: the edge-connected pieces of a mesh and each vertex's piece.
 
     ``labels`` (n,) numbers the pieces 0, 1, ... in the order of their
-    lowest vertex; an unreferenced vertex is a piece of its own.
+    lowest vertex; an unreferenced vertex is a piece of its own. With
+    ``within`` (a boolean mask of the vertices), only edges between two
+    vertices of the mask connect (every other vertex is a piece of its own).
     """
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     n = int(n_vertices)
     # vertex adjacency through each face's edges (a sparse matrix, duplicates summed)
     rows = f.reshape(-1)
     cols = f[:, [1, 2, 0]].reshape(-1)
+    if within is not None:
+        chosen = np.asarray(within, dtype=bool).reshape(-1)
+        inside = chosen[rows] & chosen[cols]
+        rows, cols = rows[inside], cols[inside]
     graph = sparse.coo_matrix((np.ones(rows.size, dtype=np.int8), (rows, cols)), shape=(n, n))
     count, labels = connected_components(graph.tocsr(), directed=False)
     return int(count), labels

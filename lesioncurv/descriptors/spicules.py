@@ -38,7 +38,6 @@ import math
 import numpy as np
 import scipy.sparse as sparse
 from numpy.typing import ArrayLike
-from scipy.sparse.csgraph import connected_components
 
 from lesioncurv.descriptors.columns import Column
 from lesioncurv.errors import MeshError
@@ -229,14 +228,7 @@ def surface_regions(faces: ArrayLike, selected: ArrayLike) -> tuple[np.ndarray, 
     and ``0 … count − 1`` otherwise (numbered by their lowest vertex).
     """
     chosen = np.asarray(selected, dtype=bool).reshape(-1)
-    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    n = chosen.size
-    tails, heads = f.reshape(-1), np.roll(f, -1, axis=1).reshape(-1)
-    inside = chosen[tails] & chosen[heads]
-    graph = sparse.coo_matrix(
-        (np.ones(int(inside.sum()), dtype=np.int8), (tails[inside], heads[inside])), shape=(n, n)
-    )
-    _, labels = connected_components(graph.tocsr(), directed=False)
+    _, labels = components(faces, chosen.size, within=chosen)
     labels = np.where(chosen, labels, -1)
     found, labels[chosen] = np.unique(labels[chosen], return_inverse=True)
     return labels, int(found.size)
