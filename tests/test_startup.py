@@ -306,6 +306,42 @@ def test_version_literal_matches_pyproject_and_the_installed_metadata():
     assert __version__ == importlib.metadata.version("lesioncurv")
 
 
+#: What the extract of a NIfTI mask never uses, each imported inside the function that
+#: needs it (issue 14): the other readers, the report, the mesh export, the cluster back
+#: end, the batch machinery and the command line. Every heavy module the default row
+#: does import (numba, scipy's sparse, csgraph, ndimage, interpolate and spatial,
+#: scikit-image's marching cubes, nibabel) is used by it; pydicom, when installed, is
+#: imported by nibabel.nifti1 itself (docs/architecture.md, start-up).
+NOT_ON_THE_NIFTI_EXTRACT_PATH = (
+    "SimpleITK",
+    "matplotlib",
+    "trimesh",
+    "meshio",
+    "dask",
+    "distributed",
+    "pandas",
+    "scipy.stats",
+    "lesioncurv.batch",
+    "lesioncurv.cli",
+    "lesioncurv.datasets",
+    "lesioncurv.export",
+    "lesioncurv.report",
+)
+
+
+def test_extract_of_a_nifti_mask_imports_none_of_the_modules_it_does_not_use():
+    sphere = Path(__file__).resolve().parents[1] / "phantoms" / "data" / "sphere_r10_aniso.nii.gz"
+    code = (
+        "import sys, lesioncurv\n"
+        f"rows = lesioncurv.extract({str(sphere)!r})\n"
+        "print(len(rows), rows[0]['status'], 'nibabel' in sys.modules)\n"
+        f"print(sorted(m for m in {NOT_ON_THE_NIFTI_EXTRACT_PATH!r} if m in sys.modules))\n"
+    )
+    completed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert completed.returncode == 0, completed.stderr
+    assert completed.stdout.splitlines() == ["1 ok True", "[]"]
+
+
 def test_import_lesioncurv_imports_no_stage_and_no_numba():
     heavy = "{'numba', 'numpy', 'importlib.metadata'}"
     code = f"import sys, lesioncurv; print(sorted(m for m in sys.modules if m in {heavy}))"
