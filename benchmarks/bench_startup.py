@@ -10,6 +10,10 @@ editable), from a scratch working folder, so nothing of the checkout is on
   with an empty numba cache: every run points ``NUMBA_CACHE_DIR`` at a new
   empty temporary folder, so every kernel is compiled again;
 - **warm**: the same command with a cache that one earlier run filled;
+- **warm breakdown**: the warm command run in-process by a small driver, its CPU
+  time split into the imports it needs (imported up front), numba's cache loads
+  (the first also initialises numba's code generator and imports its lowering
+  registries, so it is given apart) and the rest, the work;
 - **batch**: ``lesioncurv batch`` of 20 cohort cases (``lesioncurv phantom
   cohort``) with ``--jobs 1`` and ``--jobs 2``, each with an empty cache: wall
   time and the CPU time of the whole process tree (the command and every
@@ -113,11 +117,67 @@ def _import_time(python: Path, work: Path, runs: int) -> str:
     return f"{'import lesioncurv':<34} {statistics.median(times):6.3f} s   [{load}; {runs} runs]"
 
 
-def _extract(lesioncurv: Path, repo: Path, work: Path, cache: Path) -> tuple[float, float]:
-    """Time one ``lesioncurv extract`` of the sphere into a new ``f.csv`` (else it resumes)."""
+def _fresh_output(work: Path) -> Path:
+    """Return ``work/f.csv`` with it and its batch record removed (else the extract resumes)."""
     output = work / "f.csv"
     for stale in (output, work / "f.csv.batch.json"):
         stale.unlink(missing_ok=True)
+    return output
+
+
+#: The warm extract in one process: CPU s of its imports, the kernel cache loads
+#: (numba's ``Cache.load_overload``: count, the first, the others) and the rest;
+#: a kernel that is not in the cache stops it (that would be a compile, not a load).
+_BREAKDOWN = """
+import sys, time
+started = time.process_time()
+import lesioncurv.batch, lesioncurv.batch.local_backend, lesioncurv.cli, lesioncurv.rows, nibabel
+imports = time.process_time() - started
+import numba.core.caching as caching
+loads = []
+load_overload = caching.Cache.load_overload
+def timed(self, *args):
+    before = time.process_time()
+    result = load_overload(self, *args)
+    if result is None:
+        raise SystemExit(f"not cached: {self._name}")
+    loads.append(time.process_time() - before)
+    return result
+caching.Cache.load_overload = timed
+before = time.process_time()
+status = lesioncurv.cli.main(sys.argv[1:])
+rest = time.process_time() - before - sum(loads)
+print(status, imports, len(loads), loads[0] if loads else 0.0, sum(loads[1:]), rest)
+"""
+
+
+def _warm_breakdown(python: Path, repo: Path, work: Path, cache: Path, runs: int) -> str:
+    """Return the median split of a warm extract's CPU time (one line)."""
+    load = _load()
+    samples = []
+    for _ in range(runs):
+        output = _fresh_output(work)
+        command = [str(python), "-c", _BREAKDOWN, "extract", str(repo / SPHERE), "-o", str(output)]
+        completed = subprocess.run(
+            command, cwd=work, env=_environment(cache), capture_output=True, text=True
+        )
+        fields = completed.stdout.splitlines()[-1].split() if completed.stdout else []
+        if completed.returncode != 0 or not fields or fields[0] != "0":
+            raise SystemExit(f"the warm breakdown failed:\n{completed.stderr[-3000:]}")
+        samples.append([float(field) for field in fields[1:]])
+    columns = zip(*samples, strict=True)
+    imports, count, first, others, rest = (statistics.median(column) for column in columns)
+    each = others / (count - 1) * 1000 if count > 1 else 0.0
+    return (
+        f"{'warm extract, CPU in one process':<34} imports {imports:.2f} s, {count:.0f} kernel "
+        f"loads {first + others:.2f} s (first {first:.2f} s, then {each:.1f} ms each), "
+        f"rest {rest:.2f} s   [{load}; {runs} runs]"
+    )
+
+
+def _extract(lesioncurv: Path, repo: Path, work: Path, cache: Path) -> tuple[float, float]:
+    """Time one ``lesioncurv extract`` of the sphere into a new ``f.csv``."""
+    output = _fresh_output(work)
     return _timed(
         [str(lesioncurv), "extract", str(repo / SPHERE), "-o", str(output)], cwd=work, cache=cache
     )
@@ -136,6 +196,7 @@ def _extract_runs(lesioncurv: Path, repo: Path, work: Path, runs: int) -> list[s
     load = _load()
     warm = [_extract(lesioncurv, repo, work, warm_cache) for _ in range(runs)]
     lines.append(_median_line("warm extract", warm, load))
+    lines.append(_warm_breakdown(lesioncurv.parent / "python", repo, work, warm_cache, runs))
     return lines
 
 
