@@ -29,7 +29,12 @@ from lesioncurv.descriptors import (
     slice_axis_from_affine,
     surface_shape_features,
 )
-from lesioncurv.descriptors.compact import SpiculeSurface, compact_columns, compact_descriptors
+from lesioncurv.descriptors.compact import (
+    LesionVoxels,
+    SpiculeSurface,
+    compact_columns,
+    compact_descriptors,
+)
 from lesioncurv.diagnostics import (
     DATETIME_COLUMN,
     DIAGNOSTIC_COLUMNS,
@@ -246,6 +251,7 @@ def _compact_cells(
         fields,
         spicule_surface,
         r_eq=r_eq,
+        voxels=LesionVoxels(raw.region, raw.spacing),
         # the staircase a voxel grid leaves is half a voxel high: not a spicule
         min_height_mm=0.5 * float(np.min(raw.spacing)),
         flat_tolerance=config["flat_tolerance"],

@@ -14,6 +14,7 @@ from lesioncurv.descriptors.compact import (
     COMPACT_CURVATURE,
     COMPACT_PREFIX,
     COMPACT_SPICULES,
+    COMPACT_THIN_PARTS,
     compact_columns,
     compact_descriptors,
 )
@@ -40,7 +41,7 @@ def test_compact_columns_are_a_few_dozen_named_group():
     assert all(name.startswith(COMPACT_PREFIX) for name in names)
     assert names == [f"{COMPACT_PREFIX}{n}" for n, _ in COMPACT_CURVATURE] + [
         f"{COMPACT_PREFIX}{n}" for n in COMPACT_SPICULES
-    ]
+    ] + [f"{COMPACT_PREFIX}{n}" for n in COMPACT_THIN_PARTS]
     # size-normalised: every column is dimensionless
     assert {column.unit for column in compact_columns()} == {"1"}
     default = lesioncurv.row_columns()
@@ -78,6 +79,10 @@ def test_spiculated_phantom_has_spicules_and_the_sphere_none(rows):
     assert spiculated["compact_spicule_count"] >= 3
     assert spiculated["compact_spicule_height_mean_norm"] > 0.05
     assert spiculated["compact_roughness"] > sphere["compact_roughness"]
+    # the phantom has 10 needles; at 0.48 × 0.48 × 2.75 mm a few merge or fade
+    assert sphere["compact_thin_part_count"] == 0
+    assert 6 <= spiculated["compact_thin_part_count"] <= 10
+    assert spiculated["compact_thin_volume_fraction"] > 3 * sphere["compact_thin_volume_fraction"]
     assert spiculated["compact_H_norm_sd"] > sphere["compact_H_norm_sd"]
 
 

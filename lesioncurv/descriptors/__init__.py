@@ -7,7 +7,7 @@ Pure functions over arrays. The entry points the row builder calls per lesion:
 - :func:`curvature_descriptors`: every curvature statistic, integral, class
   fraction, spectrum and the slice-axis alignment as one flat dict;
 - :func:`compact_descriptors`: the compact set (``compact_*``), margin
-  curvature and :func:`spicule_descriptors`;
+  curvature, :func:`spicule_descriptors` and :func:`thin_part_descriptors`;
 - :func:`shape_feature_names` and :func:`curvature_descriptor_names`: the
   ordered column names for a configuration, without computing anything
   (:func:`describe_curvature_columns` adds units and meanings).
@@ -70,6 +70,7 @@ from lesioncurv.descriptors.statistics import (
     weighted_moments,
     weighted_percentiles,
 )
+from lesioncurv.descriptors.thin_parts import thin_part_descriptors
 
 __all__ = [
     "DEFAULT_ALIGNMENT_ANGLE_DEGREES",
@@ -118,6 +119,7 @@ __all__ = [
     "slice_axis_from_affine",
     "spicule_descriptors",
     "surface_shape_features",
+    "thin_part_descriptors",
     "weighted_moments",
     "weighted_percentiles",
 ]

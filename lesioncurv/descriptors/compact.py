@@ -7,7 +7,7 @@ on the synthetic cohorts for what they separate (``docs/lidc.md``,
 ``docs/features.md``). Every column is dimensionless: curvatures are × R_eq,
 heights ÷ R_eq, the rest are area fractions, counts or ratios.
 
-Two blocks:
+Three blocks:
 
 - **margin curvature**: area-weighted statistics and classes of the
   triangular method (Nevalainen et al. 2017) on the row's first surface;
@@ -16,7 +16,10 @@ Two blocks:
   compact row is a subset of the full one;
 - **spicules**: :func:`~lesioncurv.descriptors.spicules.spicule_descriptors`
   on a surface that keeps thin protrusions (the configuration's
-  ``spicule_surface``).
+  ``spicule_surface``);
+- **thin parts**: :func:`~lesioncurv.descriptors.thin_parts.thin_part_descriptors`
+  on the lesion's voxels (what a ball of radius 0.3 R_eq cannot reach: the
+  spicules a smoothed surface would flatten, counted without any surface).
 
 :func:`compact_columns` lists them; :func:`compact_descriptors` computes them.
 """
@@ -34,11 +37,15 @@ from lesioncurv.descriptors.columns import Column
 from lesioncurv.descriptors.options import DescriptorOptions
 from lesioncurv.descriptors.per_lesion import curvature_descriptors, describe_curvature_columns
 from lesioncurv.descriptors.spicules import SPICULE_COLUMNS, spicule_descriptors
+from lesioncurv.descriptors.thin_parts import THIN_PART_COLUMNS, thin_part_descriptors
 
 __all__ = [
     "COMPACT_CURVATURE",
     "COMPACT_PREFIX",
     "COMPACT_SPICULES",
+    "COMPACT_THIN_PARTS",
+    "LesionVoxels",
+    "SpiculeSurface",
     "compact_columns",
     "compact_descriptors",
 ]
@@ -75,6 +82,8 @@ COMPACT_SPICULES: tuple[str, ...] = (
     "height_rms_norm",
     "roughness",
 )
+#: Thin-part columns (all of :data:`~lesioncurv.descriptors.thin_parts.THIN_PART_COLUMNS`).
+COMPACT_THIN_PARTS: tuple[str, ...] = tuple(column.name for column in THIN_PART_COLUMNS)
 
 _METHOD = "triangular"
 
@@ -112,6 +121,10 @@ def compact_columns(*, flat_tolerance: float = DEFAULT_FLAT_TOLERANCE) -> list[C
         )
         for name in COMPACT_SPICULES
     ]
+    columns += [
+        Column(f"{COMPACT_PREFIX}{column.name}", column.unit, column.meaning)
+        for column in THIN_PART_COLUMNS
+    ]
     return columns
 
 
@@ -123,11 +136,19 @@ class SpiculeSurface(NamedTuple):
     mean_curvature: ArrayLike | None = None
 
 
+class LesionVoxels(NamedTuple):
+    """The lesion's voxels (a boolean crop) and the voxel size along each axis (mm)."""
+
+    region: ArrayLike
+    spacing: ArrayLike
+
+
 def compact_descriptors(
     fields: Mapping[str, np.ndarray] | None,
     spicules: SpiculeSurface | None,
     *,
     r_eq: float,
+    voxels: LesionVoxels | None = None,
     min_height_mm: float = 0.0,
     flat_tolerance: float = DEFAULT_FLAT_TOLERANCE,
 ) -> dict[str, float]:
@@ -143,6 +164,8 @@ def compact_descriptors(
         The spicule surface; None makes the spicule block NaN.
     r_eq : float, keyword-only
         Equivalent-sphere radius (mm) of the lesion (the shape features').
+    voxels : LesionVoxels or None, keyword-only
+        The lesion's voxels for the thin-part block; None makes it NaN.
     min_height_mm : float, keyword-only
         Smallest protrusion height counted (e.g. half the smallest voxel
         spacing, the staircase a grid leaves).
@@ -169,4 +192,9 @@ def compact_descriptors(
             min_height_mm=min_height_mm,
         )
         row.update({f"{COMPACT_PREFIX}{name}": found[name] for name in COMPACT_SPICULES})
+    if voxels is not None:
+        thin = thin_part_descriptors(
+            voxels.region, voxels.spacing, r_eq=r_eq, min_height_mm=min_height_mm
+        )
+        row.update({f"{COMPACT_PREFIX}{name}": value for name, value in thin.items()})
     return row

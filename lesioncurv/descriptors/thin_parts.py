@@ -1,0 +1,182 @@
+"""Thin parts: what a ball of radius 0.3 R_eq cannot reach inside the lesion's voxels.
+
+A spicule is a part of the lesion too thin for its body: a ball that rolls
+around inside the body cannot enter it. The morphological *opening* of the
+voxels by a ball of radius ρ (the union of every such ball that fits inside)
+is that body; what the opening leaves out is thin — a spicule, a thin wall,
+the corners of a staircase. This module measures those parts on the voxels
+themselves, independent of any surface (so no smoothing can erase a needle
+first, and no heat-flow scale has to flatten it; ``docs/lidc.md`` compares
+it with the surface-based :mod:`lesioncurv.descriptors.spicules`):
+
+1. **Body.** :func:`opened` erodes the voxels by ρ (centres farther than ρ
+   from every background centre, exact anisotropic distances in mm) and dilates
+   the result by ρ, within the voxels.
+2. **Thin parts.** The voxels outside the body, in 26-connected pieces. Each
+   piece's *length* is its largest distance from the body (mm) and its
+   *half-width* its largest distance from the background: a needle is long
+   and narrow, a staircase corner or a segmentation bump short and as wide as
+   it is long.
+3. **Protrusions.** A piece is counted when it stands at least ``height`` ×
+   R_eq out of the body and is ``slenderness`` times longer than its
+   half-width.
+
+ρ, the height threshold and every length are fractions of R_eq, so the
+columns are invariant under scaling (the same voxels at another spacing, all
+axes alike) and under mirroring and relabelling of the mask; a grid without a
+ball of radius ρ inside (a very small or very thin lesion) has no body and
+gets ``thin_volume_fraction`` 1 and no counted part. Vectorised: distance
+transforms, :func:`scipy.ndimage.label` and per-label maxima; no loop over
+voxels or pieces.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy import ndimage
+
+from lesioncurv.descriptors.columns import Column
+from lesioncurv.errors import MaskValueError
+from lesioncurv.surface.levelset import distance_to_background
+
+__all__ = [
+    "DEFAULT_THIN_HEIGHT",
+    "DEFAULT_THIN_SCALE",
+    "DEFAULT_THIN_SLENDERNESS",
+    "THIN_PART_COLUMNS",
+    "opened",
+    "thin_part_descriptors",
+]
+
+#: Radius of the opening ball, as a fraction of R_eq.
+DEFAULT_THIN_SCALE = 0.3
+#: Smallest length of a counted thin part, as a fraction of R_eq.
+DEFAULT_THIN_HEIGHT = 0.1
+#: Smallest ratio of a counted part's length to its half-width.
+DEFAULT_THIN_SLENDERNESS = 2.0
+_CUBE = np.ones((3, 3, 3), dtype=bool)  # 26-connectivity
+
+#: Columns of :func:`thin_part_descriptors`, in order (name, unit, meaning).
+THIN_PART_COLUMNS: tuple[Column, ...] = (
+    Column(
+        "thin_part_count",
+        "1",
+        "thin parts (voxels a ball of radius 0.3 R_eq inside the lesion cannot reach, in "
+        "26-connected pieces) standing ≥ 0.1 R_eq out of the body and ≥ 2 × their half-width long",
+    ),
+    Column(
+        "thin_part_length_mean_norm", "1", "mean length of the counted thin parts ÷ R_eq (0: none)"
+    ),
+    Column("thin_part_length_max_norm", "1", "length of the longest thin part of any kind ÷ R_eq"),
+    Column("thin_part_volume_fraction", "1", "volume fraction of the counted thin parts"),
+    Column("thin_volume_fraction", "1", "volume fraction outside the opened body"),
+)
+
+
+def _checked(region: ArrayLike, spacing: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    voxels = np.asarray(region)
+    step = np.asarray(spacing, dtype=np.float64).reshape(-1)
+    if voxels.ndim != 3 or voxels.dtype != bool:
+        raise MaskValueError(
+            f"<array>: region must be a 3-D boolean array; got {voxels.dtype} of shape "
+            f"{voxels.shape}"
+        )
+    if step.shape != (3,) or not np.all(np.isfinite(step) & (step > 0.0)):
+        raise MaskValueError(f"<array>: spacing must be 3 positive numbers (mm); got {spacing!r}")
+    # one background voxel round the crop: the distances are then those of the whole grid
+    return np.pad(voxels, 1), step
+
+
+def opened(
+    region: ArrayLike,
+    spacing: ArrayLike,
+    *,
+    radius_mm: float,
+    inside: np.ndarray | None = None,
+) -> np.ndarray:
+    """Return the opening of ``region`` by a ball of ``radius_mm`` (bool, same shape).
+
+    A voxel is in the opening when it lies within ``radius_mm`` (centre to
+    centre, mm) of a voxel whose distance to every background centre exceeds
+    ``radius_mm``: the union of the balls of that radius that fit inside.
+    ``inside``, when given, is :func:`~lesioncurv.surface.levelset.distance_to_background`
+    of ``region`` (reused, not recomputed).
+    """
+    voxels = np.asarray(region, dtype=bool)
+    step = np.asarray(spacing, dtype=np.float64)
+    if inside is None:
+        inside = distance_to_background(voxels, step)
+    centres = inside > radius_mm
+    if not centres.any():
+        return np.zeros_like(voxels)
+    return voxels & (distance_to_background(~centres, step) <= radius_mm)
+
+
+def thin_part_descriptors(
+    region: ArrayLike,
+    spacing: ArrayLike,
+    *,
+    r_eq: float,
+    scale: float = DEFAULT_THIN_SCALE,
+    height: float = DEFAULT_THIN_HEIGHT,
+    slenderness: float = DEFAULT_THIN_SLENDERNESS,
+    min_height_mm: float = 0.0,
+) -> dict[str, float]:
+    """Return the thin-part descriptors of one lesion (keys: :data:`THIN_PART_COLUMNS`).
+
+    Parameters
+    ----------
+    region : (a, b, c) array_like of bool
+        The lesion's voxels (a crop is enough: the outside counts as background).
+    spacing : (3,) array_like
+        Voxel size along each array axis (mm).
+    r_eq : float, keyword-only
+        Equivalent-sphere radius (mm); not positive or not finite gives NaN.
+    scale : float, keyword-only
+        Radius of the opening ball, × R_eq.
+    height : float, keyword-only
+        Smallest length of a counted part, × R_eq.
+    slenderness : float, keyword-only
+        Smallest length ÷ half-width of a counted part.
+    min_height_mm : float, keyword-only
+        Smallest length in mm (e.g. half a voxel: the staircase a grid leaves).
+
+    Returns
+    -------
+    dict of str to float
+        Counts as floats; no voxel (or a bad ``r_eq``) gives NaN everywhere.
+
+    Raises
+    ------
+    MaskValueError
+        ``region`` not a 3-D boolean array, or ``spacing`` not 3 positive numbers.
+    """
+    voxels, step = _checked(region, spacing)
+    names = [column.name for column in THIN_PART_COLUMNS]
+    total = int(np.count_nonzero(voxels))
+    if not (math.isfinite(r_eq) and r_eq > 0.0) or total == 0:
+        return dict.fromkeys(names, float("nan"))
+    inside = distance_to_background(voxels, step)
+    body = opened(voxels, step, radius_mm=scale * r_eq, inside=inside)
+    thin = voxels & ~body
+    labels, count = ndimage.label(thin, structure=_CUBE)
+    row = dict.fromkeys(names, 0.0)
+    row["thin_volume_fraction"] = float(np.count_nonzero(thin) / total)
+    if count == 0 or not body.any():
+        return row
+    index = np.arange(1, count + 1)
+    length = np.asarray(ndimage.maximum(distance_to_background(~body, step), labels, index))
+    half_width = np.asarray(ndimage.maximum(inside, labels, index))
+    sizes = np.bincount(labels.reshape(-1), minlength=count + 1)[1:]
+    counted = (length >= max(height * r_eq, float(min_height_mm))) & (
+        length >= slenderness * half_width
+    )
+    row["thin_part_length_max_norm"] = float(length.max() / r_eq)
+    if counted.any():
+        row["thin_part_count"] = float(np.count_nonzero(counted))
+        row["thin_part_length_mean_norm"] = float(length[counted].mean() / r_eq)
+        row["thin_part_volume_fraction"] = float(sizes[counted].sum() / total)
+    return row
