@@ -35,7 +35,7 @@ from types import ModuleType
 
 import numpy as np
 
-from lesioncurv.descriptors.compact import COMPACT_SPICULES
+from lesioncurv.descriptors.compact import COMPACT_SPICULES, COMPACT_THIN_PARTS
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 VARIANTS = ("default", "independent")
@@ -60,11 +60,13 @@ def column_sets(columns: list[str], classify: ModuleType) -> dict[str, list[str]
     shape = classify.shape_columns(columns)
     compact = [c for c in columns if c.startswith("compact_")]
     spicules = [c for c in compact if c.removeprefix("compact_") in COMPACT_SPICULES]
+    thin = [c for c in compact if c.removeprefix("compact_") in COMPACT_THIN_PARTS]
     surface = classify.descriptor_columns(columns, "sdf_gauss_detail")
     return {
         "shape": shape,
         "compact": compact,
         "compact:spicules": spicules,
+        "compact:thin": thin,
         "curvature": surface + compact,
         "default row": shape + surface + compact,
         "shape+compact": shape + compact,

@@ -24,8 +24,8 @@ of a patient-grouped repeated cross-validation as mean ± sd over all folds.
 - **Feature sets** are lists of column names chosen from the names only:
   ``shape`` (IBSI ``shape_*``), ``<surface>:<method>`` (one curvature
   family), ``<surface>:curvature`` (every curvature column of the surface),
-  ``compact`` (the row's ``compact_*`` group; ``compact:margin`` and
-  ``compact:spicules`` its two blocks), ``curvature`` (every lesioncurv
+  ``compact`` (the row's ``compact_*`` group; ``compact:margin``,
+  ``compact:spicules`` and ``compact:thin`` its three blocks), ``curvature`` (every lesioncurv
   column that is not IBSI shape: the surface's and the compact group),
   ``shape+…`` unions, and ``volume`` (log mesh volume, a size-only
   reference).
@@ -235,18 +235,26 @@ def feature_sets(columns: Sequence[str], surface: str) -> dict[str, list[str]]:
         sets[f"{surface}:{method}"] = descriptor_columns(columns, surface, [method])
     sets[f"{surface}:curvature"] = surface_curvature
     sets["compact"] = compact
-    sets["compact:margin"] = [c for c in compact if c in _compact_margin()]
-    sets["compact:spicules"] = [c for c in compact if c not in _compact_margin()]
+    margin, thin = _compact_blocks()
+    sets["compact:margin"] = [c for c in compact if c in margin]
+    sets["compact:spicules"] = [c for c in compact if c not in margin | thin]
+    sets["compact:thin"] = [c for c in compact if c in thin]
     sets["curvature"] = curvature
     sets["shape+compact"] = shape + compact
     sets["shape+curvature"] = shape + curvature
     return {name: cols for name, cols in sets.items() if cols}
 
 
-def _compact_margin() -> set[str]:
-    from lesioncurv.descriptors.compact import COMPACT_CURVATURE, COMPACT_PREFIX
+def _compact_blocks() -> tuple[set[str], set[str]]:
+    """Return the compact group's margin-curvature and thin-part column names."""
+    from lesioncurv.descriptors.compact import (
+        COMPACT_CURVATURE,
+        COMPACT_PREFIX,
+        COMPACT_THIN_PARTS,
+    )
 
-    return {f"{COMPACT_PREFIX}{name}" for name, _ in COMPACT_CURVATURE}
+    margin = {f"{COMPACT_PREFIX}{name}" for name, _ in COMPACT_CURVATURE}
+    return margin, {f"{COMPACT_PREFIX}{name}" for name in COMPACT_THIN_PARTS}
 
 
 # --------------------------------------------------------------------------- models and CV
