@@ -82,7 +82,7 @@ def test_spiculated_phantom_has_spicules_and_the_sphere_none(rows):
     # the phantom has 10 needles; at 0.48 × 0.48 × 2.75 mm a few merge or fade
     assert sphere["compact_thin_part_count"] == 0
     assert 6 <= spiculated["compact_thin_part_count"] <= 10
-    assert spiculated["compact_thin_volume_fraction"] > 3 * sphere["compact_thin_volume_fraction"]
+    assert spiculated["compact_thin_part_length_mean_norm"] > 0.3
     assert spiculated["compact_H_norm_sd"] > sphere["compact_H_norm_sd"]
 
 

@@ -19,7 +19,8 @@ Three blocks:
   ``spicule_surface``);
 - **thin parts**: :func:`~lesioncurv.descriptors.thin_parts.thin_part_descriptors`
   on the lesion's voxels (what a ball of radius 0.3 R_eq cannot reach: the
-  spicules a smoothed surface would flatten, counted without any surface).
+  spicules a smoothed surface would flatten, counted without any surface):
+  their number and mean length.
 
 :func:`compact_columns` lists them; :func:`compact_descriptors` computes them.
 """
@@ -82,8 +83,10 @@ COMPACT_SPICULES: tuple[str, ...] = (
     "height_rms_norm",
     "roughness",
 )
-#: Thin-part columns (all of :data:`~lesioncurv.descriptors.thin_parts.THIN_PART_COLUMNS`).
-COMPACT_THIN_PARTS: tuple[str, ...] = tuple(column.name for column in THIN_PART_COLUMNS)
+#: Thin-part columns (of :data:`~lesioncurv.descriptors.thin_parts.THIN_PART_COLUMNS`): the
+#: pair that separates best on the synthetic cohorts; readers disagree on what a contour
+#: includes of a spicule (ICC(1) ≈ 0.4 for both), so the group stays mostly reproducible.
+COMPACT_THIN_PARTS: tuple[str, ...] = ("thin_part_count", "thin_part_length_mean_norm")
 
 _METHOD = "triangular"
 
@@ -121,9 +124,10 @@ def compact_columns(*, flat_tolerance: float = DEFAULT_FLAT_TOLERANCE) -> list[C
         )
         for name in COMPACT_SPICULES
     ]
+    thin = {column.name: column for column in THIN_PART_COLUMNS}
     columns += [
-        Column(f"{COMPACT_PREFIX}{column.name}", column.unit, column.meaning)
-        for column in THIN_PART_COLUMNS
+        Column(f"{COMPACT_PREFIX}{name}", thin[name].unit, thin[name].meaning)
+        for name in COMPACT_THIN_PARTS
     ]
     return columns
 
@@ -196,5 +200,5 @@ def compact_descriptors(
         thin = thin_part_descriptors(
             voxels.region, voxels.spacing, r_eq=r_eq, min_height_mm=min_height_mm
         )
-        row.update({f"{COMPACT_PREFIX}{name}": value for name, value in thin.items()})
+        row.update({f"{COMPACT_PREFIX}{name}": thin[name] for name in COMPACT_THIN_PARTS})
     return row
