@@ -168,8 +168,9 @@ def thin_part_descriptors(
     if count == 0 or not body.any():
         return row
     index = np.arange(1, count + 1)
-    length = np.asarray(ndimage.maximum(distance_to_background(~body, step), labels, index))
     half_width = np.asarray(ndimage.maximum(inside, labels, index))
+    del inside  # a large lesion's crop: keep one float volume alive at a time
+    length = np.asarray(ndimage.maximum(distance_to_background(~body, step), labels, index))
     sizes = np.bincount(labels.reshape(-1), minlength=count + 1)[1:]
     counted = (length >= max(height * r_eq, float(min_height_mm))) & (
         length >= slenderness * half_width
