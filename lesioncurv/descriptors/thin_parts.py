@@ -19,7 +19,13 @@ it with the surface-based :mod:`lesioncurv.descriptors.spicules`):
    it is long.
 3. **Protrusions.** A piece is counted when it stands at least ``height`` ×
    R_eq out of the body and is ``slenderness`` times longer than its
-   half-width.
+   half-width. A piece that does not touch the body (a fragment of a label
+   merged into one lesion, ``components: merge``) is measured the same way:
+   a broken-off needle near the body counts as one, its length is how far
+   its far end lies from the body; a far, separate lesion of the same label
+   would count too, which is what ``components: split`` is for (20 of 1,348
+   first LIDC-IDRI outlines of the development patients have more than one
+   piece; none of the synthetic cohorts' masks).
 
 ρ, the height threshold and every length are fractions of R_eq, so the
 columns are invariant under scaling (the same voxels at another spacing, all
