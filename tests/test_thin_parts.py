@@ -7,12 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from lesioncurv.descriptors.thin_parts import (
-    THIN_PART_COLUMNS,
-    opened,
-    thin_part_descriptors,
-)
+from lesioncurv.descriptors.thin_parts import THIN_PART_COLUMNS, thin_part_descriptors
 from lesioncurv.errors import MaskValueError
+from lesioncurv.surface.morphology import thin_pieces
 
 SPACING = np.array([0.5, 0.5, 0.5])
 RADIUS = 8.0
@@ -77,7 +74,7 @@ def test_broad_lobes_are_body_not_thin_parts():
 
 def test_the_opening_is_the_union_of_fitting_balls():
     mask = _ball_with_needles([(1, 0, 0)])
-    body = opened(mask, SPACING, radius_mm=2.0)
+    body = thin_pieces(mask, SPACING, radius_mm=2.0).body
     assert not np.any(body & ~mask)
     points = _grid(SPACING)
     assert not body[(points[0] > 9.0)].any()  # the needle, 1.5 mm wide, is gone

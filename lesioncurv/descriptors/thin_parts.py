@@ -9,9 +9,10 @@ themselves, independent of any surface (so no smoothing can erase a needle
 first, and no heat-flow scale has to flatten it; ``docs/lidc.md`` compares
 it with the surface-based :mod:`lesioncurv.descriptors.spicules`):
 
-1. **Body.** :func:`opened` erodes the voxels by ρ (centres farther than ρ
-   from every background centre, exact anisotropic distances in mm) and dilates
-   the result by ρ, within the voxels.
+1. **Body.** :func:`~lesioncurv.surface.morphology.thin_pieces` (the opening
+   that the ``sdf_gauss_spicules`` surface mode uses too) erodes the voxels by
+   ρ (centres farther than ρ from every background centre, exact anisotropic
+   distances in mm) and dilates the result by ρ, within the voxels.
 2. **Thin parts.** The voxels outside the body, in 26-connected pieces. Each
    piece's *length* is its largest distance from the body (mm) and its
    *half-width* its largest distance from the background: a needle is long
@@ -42,18 +43,17 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import ndimage
 
 from lesioncurv.descriptors.columns import Column
 from lesioncurv.errors import MaskValueError
 from lesioncurv.surface.levelset import distance_to_background
+from lesioncurv.surface.morphology import largest_per_label, thin_pieces
 
 __all__ = [
     "DEFAULT_THIN_HEIGHT",
     "DEFAULT_THIN_SCALE",
     "DEFAULT_THIN_SLENDERNESS",
     "THIN_PART_COLUMNS",
-    "opened",
     "thin_part_descriptors",
 ]
 
@@ -63,7 +63,6 @@ DEFAULT_THIN_SCALE = 0.3
 DEFAULT_THIN_HEIGHT = 0.1
 #: Smallest ratio of a counted part's length to its half-width.
 DEFAULT_THIN_SLENDERNESS = 2.0
-_CUBE = np.ones((3, 3, 3), dtype=bool)  # 26-connectivity
 
 #: Columns of :func:`thin_part_descriptors`, in order (name, unit, meaning).
 THIN_PART_COLUMNS: tuple[Column, ...] = (
@@ -94,31 +93,6 @@ def _checked(region: ArrayLike, spacing: ArrayLike) -> tuple[np.ndarray, np.ndar
         raise MaskValueError(f"<array>: spacing must be 3 positive numbers (mm); got {spacing!r}")
     # one background voxel round the crop: the distances are then those of the whole grid
     return np.pad(voxels, 1), step
-
-
-def opened(
-    region: ArrayLike,
-    spacing: ArrayLike,
-    *,
-    radius_mm: float,
-    inside: np.ndarray | None = None,
-) -> np.ndarray:
-    """Return the opening of ``region`` by a ball of ``radius_mm`` (bool, same shape).
-
-    A voxel is in the opening when it lies within ``radius_mm`` (centre to
-    centre, mm) of a voxel whose distance to every background centre exceeds
-    ``radius_mm``: the union of the balls of that radius that fit inside.
-    ``inside``, when given, is :func:`~lesioncurv.surface.levelset.distance_to_background`
-    of ``region`` (reused, not recomputed).
-    """
-    voxels = np.asarray(region, dtype=bool)
-    step = np.asarray(spacing, dtype=np.float64)
-    if inside is None:
-        inside = distance_to_background(voxels, step)
-    centres = inside > radius_mm
-    if not centres.any():
-        return np.zeros_like(voxels)
-    return voxels & (distance_to_background(~centres, step) <= radius_mm)
 
 
 def thin_part_descriptors(
@@ -166,18 +140,14 @@ def thin_part_descriptors(
     if not (math.isfinite(r_eq) and r_eq > 0.0) or total == 0:
         return dict.fromkeys(names, float("nan"))
     inside = distance_to_background(voxels, step)
-    body = opened(voxels, step, radius_mm=scale * r_eq, inside=inside)
-    thin = voxels & ~body
-    labels, count = ndimage.label(thin, structure=_CUBE)
+    pieces = thin_pieces(voxels, step, radius_mm=scale * r_eq, inside=inside)
     row = dict.fromkeys(names, 0.0)
-    row["thin_volume_fraction"] = float(np.count_nonzero(thin) / total)
-    if count == 0 or not body.any():
+    row["thin_volume_fraction"] = float(np.count_nonzero(voxels & ~pieces.body) / total)
+    if pieces.n_pieces == 0:
         return row
-    index = np.arange(1, count + 1)
-    half_width = np.asarray(ndimage.maximum(inside, labels, index))
-    del inside  # a large lesion's crop: keep one float volume alive at a time
-    length = np.asarray(ndimage.maximum(distance_to_background(~body, step), labels, index))
-    sizes = np.bincount(labels.reshape(-1), minlength=count + 1)[1:]
+    length = pieces.reach
+    half_width = largest_per_label(pieces.labels, inside, pieces.n_pieces)
+    sizes = np.bincount(pieces.labels.reshape(-1), minlength=pieces.n_pieces + 1)[1:]
     counted = (length >= max(height * r_eq, float(min_height_mm))) & (
         length >= slenderness * half_width
     )

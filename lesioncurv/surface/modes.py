@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 
 from lesioncurv.errors import ConfigError
 from lesioncurv.options import AUTO, Options, choice, flag, integer, number
@@ -34,6 +33,7 @@ from lesioncurv.surface.levelset import (
     upsample,
 )
 from lesioncurv.surface.marching import binary_surface, level_set_surface
+from lesioncurv.surface.morphology import thin_pieces
 from lesioncurv.surface.regularize import (
     against_field,
     centroidal_relaxation,
@@ -486,42 +486,16 @@ def _thin_protrusions(
     already computed EDT of ``region``.
     """
     radius = 0.5 * width
-    if depth is None:
-        depth = distance_to_background(region, spacing)
-    core = depth > radius
-    if not core.any():
+    pieces = thin_pieces(region, spacing, radius_mm=radius, inside=depth)
+    if pieces.n_pieces == 0:
         return np.zeros_like(region)
-    opened = (distance_to_background(~core, spacing) <= radius) & region
-    thin = region & ~opened
-    numbered, count = ndimage.label(thin, structure=np.ones((3, 3, 3), dtype=bool))
-    if count == 0:
-        return thin
-    reach = distance_to_background(~opened, spacing)
-    longest = _largest_per_label(numbered, reach, count)
     # Lookup table instead of np.isin: label -> kept.
-    kept_label = np.concatenate([[False], longest >= min_length])
-    kept = kept_label[numbered]
+    kept_label = np.concatenate([[False], pieces.reach >= min_length])
+    kept = kept_label[pieces.labels]
     if not kept.any():
         return kept
     near = distance_to_background(~kept, spacing) <= radius
     return kept | (near & region)
-
-
-def _largest_per_label(labels: np.ndarray, values: np.ndarray, count: int) -> np.ndarray:
-    """Return ``ndimage.maximum(values, labels, index=1..count)`` (labels 0 ignored) as
-    float64 (-inf for a label without nodes).
-
-    ``ndimage.maximum`` sorts every value it is given, so it gets only the
-    labelled nodes (the thin pieces, a small part of the grid): no compiled
-    kernel for a mode that runs once per lesion.
-    """
-    labelled = labels > 0
-    present = labels[labelled]
-    if count == 0 or present.size == 0:
-        return np.full(count, -np.inf)
-    largest = ndimage.maximum(values[labelled], present, index=np.arange(1, count + 1))
-    found = np.bincount(present, minlength=count + 1)[1 : count + 1] > 0
-    return np.where(found, np.asarray(largest, dtype=np.float64), -np.inf)
 
 
 def _keep_detail(
