@@ -332,3 +332,17 @@ def test_reflected_large_volume_is_not_copied():
     tracemalloc.stop()
     _assert_closed_outward(surface)
     assert peak < 0.05 * labels.nbytes, peak  # the volume is 128 MB
+
+
+def test_fans_per_vertex_with_int32_faces_beyond_46341_vertices():
+    # (vertex, neighbour) keys reach n_vertices²: int32 faces must not wrap them.
+    from lesioncurv.surface.topology import fans_per_vertex
+
+    tetrahedron = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    bow_tie = np.concatenate([tetrahedron, np.where(tetrahedron == 0, 0, tetrahedron + 3)])
+    offset, n_vertices = 60_000, 60_010
+    faces = (bow_tie + offset).astype(np.int32)
+    fans = fans_per_vertex(faces, n_vertices)
+    assert fans[offset] == 2  # the shared apex: two fans
+    assert np.array_equal(fans, fans_per_vertex(faces.astype(np.int64), n_vertices))
+    assert fans.sum() == 2 + 6

@@ -117,6 +117,8 @@ def fans_per_vertex(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     """
     if len(faces) == 0:
         return np.zeros(n_vertices, dtype=np.int64)
+    # (vertex, neighbour) keys reach n_vertices²: int32 faces would wrap above 46,341 vertices.
+    faces = np.asarray(faces, dtype=np.int64)
     centre = faces.T.reshape(-1)
     nxt = faces[:, [1, 2, 0]].T.reshape(-1)
     prv = faces[:, [2, 0, 1]].T.reshape(-1)
