@@ -381,6 +381,8 @@ def _lesion_results(mask: Any, keywords: LesionKeywords, function: str) -> Itera
                 spicules=spicules,
             )
         row.update(provenance)
+        # The reader's notes on the file (e.g. a NIfTI's qform and sform disagree) come first.
+        row["warnings"] = "; ".join(filter(None, [*mask.warnings, row["warnings"]]))
         row["elapsed_s"] = round(time.perf_counter() - started, 6)
         if set(row) != set(columns):  # a bug, never a user error: the header is the contract
             raise RuntimeError(

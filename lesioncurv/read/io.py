@@ -290,16 +290,54 @@ def _read_path(path: Path) -> Mask:
     try:
         image = sitk.ReadImage(str(path))
     except RuntimeError as error:
-        if "spacing" in str(error).lower():
-            # ITK refuses zero spacing while reading: a geometry problem, not a broken file.
-            raise MaskGeometryError(f"{path}: unusable spacing ({_first_line(error)})") from error
-        raise MaskFileError(f"{path}: {_itk_read_problem(path, error)}") from error
+        raise _itk_read_error(path, error) from error
     return _mask_from_sitk(image, source_name=str(path))
+
+
+def _itk_read_error(path: Path, error: RuntimeError) -> Exception:
+    """Return the lesioncurv error of a file SimpleITK could not read."""
+    text = str(error)
+    # ITK refuses a zero spacing or a singular direction while reading: a geometry
+    # problem, not a broken file.
+    if "spacing" in text.lower():
+        return MaskGeometryError(f"{path}: unusable spacing ({_first_line(error)})")
+    if "determinant is 0" in text:
+        return MaskGeometryError(
+            f"{path}: direction matrix is singular (determinant 0: its axes are coplanar)"
+        )
+    return MaskFileError(f"{path}: {_itk_read_problem(path, error)}")
+
+
+# Where a detached header names its voxel file: MetaImage (.mhd) and NRRD (.nhdr).
+_DATA_FILE_FIELD = re.compile(r"^\s*(?:ElementDataFile\s*=|data ?file:)\s*(.+?)\s*$", re.MULTILINE)
+
+
+def _missing_data_file(path: Path) -> str | None:
+    """Return the data file a detached header names when that file does not exist, else None.
+
+    A file list (``LIST``) or a numbered pattern (``slice%03d.raw 1 10 1``) is
+    not checked; ITK's message about those is kept.
+    """
+    try:
+        with open(path, "rb") as handle:
+            header = handle.read(65536).decode("latin-1")
+    except OSError:
+        return None
+    found = _DATA_FILE_FIELD.search(header)
+    if found is None:
+        return None
+    name = found.group(1)
+    if name.split()[0].upper() in ("LOCAL", "LIST") or "%" in name:
+        return None
+    return None if (path.parent / name).exists() else name
 
 
 def _itk_read_problem(path: Path, error: RuntimeError) -> str:
     """Return why SimpleITK could not read a file that exists, in words."""
     kind = "image file" if _has_suffix(path, _ITK_SUFFIXES) else "file (unknown format?)"
+    missing = _missing_data_file(path) if _has_suffix(path, _ITK_SUFFIXES) else None
+    if missing is not None:
+        return f"its data file {missing} does not exist (looked for {path.parent / missing})"
     import SimpleITK as sitk
 
     reader = sitk.ImageFileReader()
@@ -405,11 +443,91 @@ def _read_dicom_series(folder: Path) -> Any:
             f"{folder}: folder holds {len(series_ids)} DICOM series; give a folder with one"
         )
     reader = sitk.ImageSeriesReader()
-    reader.SetFileNames(sitk.ImageSeriesReader.GetGDCMSeriesFileNames(str(folder), series_ids[0]))
+    files = sitk.ImageSeriesReader.GetGDCMSeriesFileNames(str(folder), series_ids[0])
+    reader.SetFileNames(files)
+    # Each file's tags, to check the slice positions the reader stacks as a regular grid.
+    reader.MetaDataDictionaryArrayUpdateOn()
     try:
-        return reader.Execute()
+        image = reader.Execute()
     except RuntimeError as error:
         raise MaskFileError(f"{folder}: cannot read DICOM series ({_first_line(error)})") from error
+    positions = _slice_positions(reader, len(files))
+    if positions is not None:
+        _check_slice_gaps(folder, positions)
+    return image
+
+
+# A DICOM slice gap may differ from the typical one by this fraction of it plus
+# this many mm. ImagePositionPatient is a decimal string that writers give with
+# at least 3 decimals (<= 5e-4 mm rounding a coordinate, so <= 1e-3 mm on a gap
+# along an axis); writers computing positions in float32 round a 500 mm
+# coordinate by ~3e-5 mm, and an oblique series sums the roundings of three
+# coordinates, which the relative term covers (2e-3 mm on a 2 mm gap). A missing
+# slice (a gap 100 % larger) or a 2.0 / 2.7 mm mix is far beyond both.
+_SLICE_GAP_RTOL = 1e-3
+_SLICE_GAP_ATOL_MM = 1e-3
+
+
+def _slice_positions(reader: Any, n_files: int) -> np.ndarray | None:
+    """Return each slice's position (mm) along the slice normal, in the order read.
+
+    The normal is the cross product of ImageOrientationPatient's row and column
+    cosines (the first file's); the position is ImagePositionPatient projected on
+    it. None when a file lacks either tag or holds no numbers there (nothing to check).
+    """
+    try:
+        cosines = [float(c) for c in reader.GetMetaData(0, "0020|0037").split("\\")]
+        corners = [
+            [float(c) for c in reader.GetMetaData(k, "0020|0032").split("\\")]
+            for k in range(n_files)
+        ]
+    except (RuntimeError, ValueError, IndexError):
+        return None
+    if len(cosines) != 6 or any(len(corner) != 3 for corner in corners):
+        return None
+    normal = np.cross(cosines[:3], cosines[3:])
+    return np.asarray(corners, dtype=np.float64) @ normal
+
+
+def _check_slice_gaps(folder: Path, positions: np.ndarray) -> None:
+    """Raise MaskGeometryError when a DICOM series' slices are not evenly spaced.
+
+    SimpleITK stacks them as a regular grid with the average gap (and only a
+    warning on stderr that names no file), so a missing slice would shrink the
+    lesion silently.
+    """
+    if positions.size < 3:
+        return
+    gaps = np.diff(positions)
+    typical = float(np.median(gaps))
+    deviation = np.abs(gaps - typical)
+    irregular = deviation > _SLICE_GAP_RTOL * abs(typical) + _SLICE_GAP_ATOL_MM
+    if not irregular.any():
+        return
+    worst = int(np.argmax(deviation))
+    gap = abs(float(gaps[worst]))
+    if irregular.sum() == 1:
+        typical_text = f"{abs(typical):.4g} mm elsewhere"
+    else:
+        typical_text = (
+            f"{irregular.sum()} of {gaps.size} gaps differ from the typical {abs(typical):.4g} mm"
+        )
+    raise MaskGeometryError(
+        f"{folder}: slice positions are not evenly spaced: gap {gap:.4g} mm between slices "
+        f"{worst} and {worst + 1} (at {positions[worst]:.6g} and {positions[worst + 1]:.6g} mm "
+        f"along the slice normal), {typical_text}{_gap_hint(gap, abs(typical))}"
+    )
+
+
+def _gap_hint(gap: float, typical: float) -> str:
+    """Return what an odd slice gap most likely means, in words."""
+    if typical > 0 and gap > 1.5 * typical:
+        missing = round(gap / typical) - 1
+        if abs(gap - (missing + 1) * typical) <= 0.05 * typical:
+            return " (a missing slice?)" if missing == 1 else f" ({missing} missing slices?)"
+    if gap <= _SLICE_GAP_ATOL_MM:
+        return " (a repeated slice?)"
+    return "; resample the series to a regular grid first"
 
 
 def _has_suffix(path: Path, suffixes: tuple[str, ...]) -> bool:
@@ -510,7 +628,47 @@ def _mask_from_nibabel(image: Any, *, source_name: str) -> Mask:
     if affine is None:
         raise MaskGeometryError(f"{source_name}: NIfTI image has no affine")
     return mask_from_array(
-        array, RAS_TO_LPS @ np.asarray(affine, dtype=np.float64), source=source_name
+        array,
+        RAS_TO_LPS @ np.asarray(affine, dtype=np.float64),
+        source=source_name,
+        warnings=_xform_disagreement(image.header, shape[:3]),
+    )
+
+
+# How far apart a NIfTI file's qform and sform may place the grid before the
+# user is told. A file's two xforms legitimately differ by rounding: the qform is
+# a float32 quaternion, offset and pixdim, the sform float32 rows, which moves
+# the corners of a 500 mm grid by ~1e-4 mm; writers that derive the quaternion
+# from a slightly non-orthogonal matrix (DICOM direction cosines given to 6
+# decimals) add up to ~1e-6 of the extent. 1e-3 mm plus 1e-4 of the grid's
+# extent is far above both and far below a disagreement that changes a feature.
+_XFORM_ATOL_MM = 1e-3
+_XFORM_RTOL = 1e-4
+
+
+def _xform_disagreement(header: Any, shape: tuple[int, ...]) -> tuple[str, ...]:
+    """Return a warning when a NIfTI header's qform and sform (both set) place the grid apart.
+
+    The sform is used (the NIfTI rule when its code is > 0, and nibabel's), but
+    ITK, and with it PyRadiomics and 3D Slicer, may read the qform, so the
+    lesion measured there would differ from the one measured here.
+    """
+    try:
+        if int(header["qform_code"]) <= 0 or int(header["sform_code"]) <= 0:
+            return ()
+        qform, sform = header.get_qform(), header.get_sform()
+    except (KeyError, ValueError, TypeError, AttributeError):
+        return ()  # not a NIfTI header (Analyze, MINC...): one xform only
+    # The corners of the voxels at the grid's corners, where the two maps differ most.
+    corners = np.array(np.meshgrid(*[[-0.5, n - 0.5] for n in shape], indexing="ij"))
+    corners = np.vstack([corners.reshape(3, -1), np.ones((1, 8))])
+    distance = float(np.linalg.norm(((qform - sform) @ corners)[:3], axis=0).max())
+    extent = float(np.linalg.norm(sform[:3, :3] @ np.asarray(shape, dtype=np.float64)))
+    if distance <= _XFORM_ATOL_MM + _XFORM_RTOL * extent:
+        return ()
+    return (
+        f"qform and sform disagree by up to {distance:.3g} mm; the sform is used (the NIfTI "
+        "rule); ITK-based tools such as PyRadiomics may read the qform",
     )
 
 

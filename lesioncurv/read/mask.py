@@ -25,11 +25,16 @@ class Mask:
     source : str
         Where the mask came from (a path, or a description such as
         ``"<numpy array>"``); used in every error message.
+    warnings : tuple of str
+        What a reader should know about how the file was read (e.g. a NIfTI
+        whose qform and sform disagree); every row of the mask carries them in
+        its ``warnings`` column. Empty for most masks.
     """
 
     labels: np.ndarray
     affine: np.ndarray
     source: str = "<array>"
+    warnings: tuple[str, ...] = ()
 
     @property
     def spacing(self) -> np.ndarray:

@@ -52,7 +52,10 @@ def squeeze_to_3d(array: np.ndarray, *, source: str) -> np.ndarray:
 
 def affine_from_spacing(spacing: object, *, source: str) -> np.ndarray:
     """Return the diagonal 4×4 affine of an axis-aligned grid with the given voxel spacing."""
-    values = np.asarray(spacing, dtype=np.float64).reshape(-1)
+    values = _float_array(spacing)
+    if values is None:
+        raise MaskGeometryError(f"{source}: spacing must be 3 numbers (mm), got {spacing!r}")
+    values = values.reshape(-1)
     if values.shape != (3,):
         raise MaskGeometryError(f"{source}: spacing must have 3 values, got {values.size}")
     if not np.all(np.isfinite(values)) or np.any(values <= 0):
@@ -64,6 +67,20 @@ def affine_from_spacing(spacing: object, *, source: str) -> np.ndarray:
     return affine
 
 
+def _float_array(values: object) -> np.ndarray | None:
+    """Return ``values`` as a float64 array, or None when they are not numbers.
+
+    A string is refused even when numpy could parse it (``"2"``): spacing
+    given as text is a mistake (``"1,1,1"`` from a command line), not a number.
+    """
+    if isinstance(values, (str, bytes)):
+        return None
+    try:
+        return np.array(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+
+
 def validate_affine(affine: object, *, source: str) -> np.ndarray:
     """Return ``affine`` as a float64 4×4 array after checking it is a usable index→world map.
 
@@ -71,7 +88,9 @@ def validate_affine(affine: object, *, source: str) -> np.ndarray:
     last row other than ``(0, 0, 0, 1)``, zero-length axes (zero spacing) or a
     singular 3×3 block.
     """
-    matrix = np.array(affine, dtype=np.float64)
+    matrix = _float_array(affine)
+    if matrix is None:
+        raise MaskGeometryError(f"{source}: affine must be a 4x4 array of numbers, got {affine!r}")
     if matrix.shape != (4, 4):
         raise MaskGeometryError(f"{source}: affine must be 4x4, got shape {matrix.shape}")
     if not np.all(np.isfinite(matrix)):
@@ -113,17 +132,28 @@ def _as_label_array(values: np.ndarray, *, source: str) -> np.ndarray:
                 f"{source}: mask holds non-integer values (e.g. {fraction:g}); "
                 "a label mask must hold integers (threshold a probability map first)"
             )
-        if values.size and values.max() > np.iinfo(np.int32).max:
+        # Compared in float64: the int32 maximum overflows a float16 (a numpy warning).
+        if values.size and float(values.max()) > np.iinfo(np.int32).max:
             raise MaskValueError(f"{source}: label values exceed the int32 range")
         return values.astype(np.int32)
     raise MaskValueError(f"{source}: mask has unsupported value type {values.dtype}")
 
 
-def mask_from_array(array: np.ndarray, affine: np.ndarray, *, source: str) -> Mask:
-    """Return a validated :class:`Mask` from labels indexed ``(i, j, k)`` and their LPS affine."""
+def mask_from_array(
+    array: np.ndarray,
+    affine: np.ndarray,
+    *,
+    source: str,
+    warnings: tuple[str, ...] = (),
+) -> Mask:
+    """Return a validated :class:`Mask` from labels indexed ``(i, j, k)`` and their LPS affine.
+
+    ``warnings`` are the reader's notes about the file (see :class:`Mask`).
+    """
     labels = _as_label_array(squeeze_to_3d(np.asarray(array), source=source), source=source)
     return Mask(
         labels=labels,
         affine=validate_affine(affine, source=source),
         source=source,
+        warnings=tuple(warnings),
     )
