@@ -26,6 +26,7 @@ import csv
 import logging
 import os
 import sys
+from collections import Counter
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -608,6 +609,16 @@ def _batch(args: argparse.Namespace) -> int:
     return _run_cases(cases, args, scheduler=args.scheduler, resume=not args.no_resume)
 
 
+def _missing_component(mask: object, lesions: list[Any], component: int) -> str:
+    """Return the message of a ``--component`` number no label of the mask has."""
+    counts = Counter(lesion.label for lesion in lesions)
+    held = " and ".join(
+        f"label {label} has {count} component{'s' if count != 1 else ''}"
+        for label, count in sorted(counts.items())
+    )
+    return f"{mask}: {held}; --component {component} does not exist"
+
+
 def _mesh(args: argparse.Namespace) -> int:
     from lesioncurv.config import load_config
     from lesioncurv.export import lesion_point_data, write_mesh
@@ -624,7 +635,10 @@ def _mesh(args: argparse.Namespace) -> int:
     )
     lesions = describe_lesions(args.mask, label=args.label, config=config)
     if args.component:
+        every_component = lesions
         lesions = [lesion for lesion in lesions if lesion.component == args.component]
+        if not lesions:
+            raise LesioncurvError(_missing_component(args.mask, every_component, args.component))
     if len(lesions) != 1:
         found = ", ".join(f"label {lesion.label}" for lesion in lesions) or "none"
         raise LesioncurvError(

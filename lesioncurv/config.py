@@ -22,6 +22,7 @@ every surface mode's options.
 from __future__ import annotations
 
 import json
+import os
 import re
 import textwrap
 from collections.abc import Iterator, Mapping, Sequence
@@ -390,9 +391,10 @@ def load_config(
     Raises
     ------
     ConfigError
-        Unknown keys, bad values, or an unreadable, non-UTF-8, malformed,
-        too deep or too large file, or duplicate keys in it; the message names
-        the file (or ``<config dict>``) and the dotted key.
+        ``config`` of another type, unknown keys, bad values, or an
+        unreadable, non-UTF-8, malformed, too deep or too large file, or
+        duplicate keys in it; the message names the file (or ``<config dict>``)
+        and the dotted key.
     """
     if config is None:
         return ExtractionConfig()
@@ -400,6 +402,11 @@ def load_config(
         return config
     if isinstance(config, Mapping):
         return ExtractionConfig.from_mapping(config, where="<config dict>")
+    if not isinstance(config, str | os.PathLike):
+        raise ConfigError(
+            f"<config>: 'config' must be a mapping, the path of a YAML or JSON file, an "
+            f"ExtractionConfig or None; got {shown(config)} ({type(config).__name__})"
+        )
     path = Path(config)
     data = _read_config_file(path)
     return ExtractionConfig.from_mapping({} if data is None else data, where=str(path))

@@ -11,7 +11,8 @@ the same computation.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections import Counter
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,8 +20,10 @@ import numpy as np
 
 from lesioncurv.curvature import curvatures
 from lesioncurv.descriptors import DescriptorOptions, engine_methods
+from lesioncurv.errors import LabelError
 from lesioncurv.read import Mask
 from lesioncurv.surface import SURFACE_MODES, Surface, surface_from_mask
+from lesioncurv.surface.build import integer_label
 
 __all__ = [
     "COMPACT_METHOD",
@@ -33,6 +36,7 @@ __all__ = [
     "curvature_methods",
     "lesion_surface_groups",
     "lesion_surfaces",
+    "requested_labels",
 ]
 
 SHAPE_MODE = "raw"  # IBSI's mesh recipe: marching cubes at 0.5 of the binary mask
@@ -106,6 +110,31 @@ class LesionResult:
             if named.name == name:
                 return named
         raise KeyError(f"no surface named {name!r}; have {[s.name for s in self.surfaces]}")
+
+
+def requested_labels(label: object, source: str) -> list[int] | None:
+    """Return the labels a ``label=`` argument asks for: None (every label) or distinct ints.
+
+    ``label`` is None, an integer (numpy's too) or a sequence or 1-D array of
+    them. Anything else — a float even when whole, a bool, a string, an empty
+    list, a label listed twice (it would give two identical rows) — is a
+    :class:`~lesioncurv.errors.LabelError` naming ``source``.
+    """
+    if label is None:
+        return None
+    many = isinstance(label, np.ndarray) and label.ndim == 1
+    if not many and (isinstance(label, str | bytes) or not isinstance(label, Sequence)):
+        return [integer_label(label, source)]
+    labels = [integer_label(item, source) for item in label]  # type: ignore[attr-defined]
+    if not labels:
+        raise LabelError(f"{source}: label is an empty list (None describes every label)")
+    repeated = sorted(value for value, count in Counter(labels).items() if count > 1)
+    if repeated:
+        raise LabelError(
+            f"{source}: label lists {', '.join(map(str, repeated))} more than once "
+            "(each would give the same row again)"
+        )
+    return labels
 
 
 def curvature_methods(config: Mapping[str, Any]) -> list[str]:

@@ -50,6 +50,7 @@ from lesioncurv.lesions import (
     configured_curvatures,
     configured_surfaces,
     lesion_surface_groups,
+    requested_labels,
 )
 from lesioncurv.mesh import euler_characteristic
 from lesioncurv.read import Mask, check_same_geometry, read_mask
@@ -358,8 +359,7 @@ def _lesion_results(mask: Any, keywords: LesionKeywords, function: str) -> Itera
     case_id = keywords.get("case_id")
     if case_id is None:
         case_id = Path(mask.source).name if mask.source and not mask.source.startswith("<") else ""
-    label = keywords.get("label")
-    labels = [label] if isinstance(label, int) else label
+    labels = requested_labels(keywords.get("label"), mask.source)
     if labels is None:
         labels = config["labels"]
     if labels is None:
@@ -422,8 +422,9 @@ def extract(mask: Any, **keywords: Unpack[LesionKeywords]) -> list[dict[str, Any
     ----------
     mask : path, Mask, SimpleITK/nibabel image
         Anything :func:`lesioncurv.read_mask` accepts.
-    label : int or list of int, optional, keyword-only
-        Label(s) to describe; overrides the configuration's ``labels``. None
+    label : int or sequence of int, optional, keyword-only
+        Label(s) to describe, each once (numpy integers too; a float, even
+        ``1.0``, is a LabelError); overrides the configuration's ``labels``. None
         (and no labels in the configuration) describes every nonzero label.
     config : mapping, path or None, keyword-only
         Extraction configuration (see :func:`lesioncurv.config.load_config`).

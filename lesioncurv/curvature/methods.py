@@ -26,8 +26,9 @@ from lesioncurv.curvature.geometry import (
     workspace,
 )
 from lesioncurv.curvature.options import WEIGHTINGS, CurvatureOptions, checked_options
-from lesioncurv.errors import MeshError
+from lesioncurv.errors import ConfigError, MeshError
 from lesioncurv.mesh import check_edges, corner_index_type, sort_corners_into, validate_mesh
+from lesioncurv.options import shown
 
 __all__ = [
     "FACE_CURVATURE_ALIASES",
@@ -400,9 +401,9 @@ def curvatures(
     ------
     lesioncurv.errors.MeshError
         On malformed or unsound meshes (:func:`lesioncurv.mesh.validate_mesh`).
-    ValueError
-        On unknown ``methods``; a ``lesioncurv.errors.ConfigError`` on the
-        options the configuration refuses too (:class:`CurvatureOptions`).
+    lesioncurv.errors.ConfigError
+        On unknown ``methods``, and on the options the configuration refuses
+        too (:class:`CurvatureOptions`).
 
     Notes
     -----
@@ -428,10 +429,20 @@ def _wanted_methods(methods: Collection[str] | None) -> set[str]:
         return set(METHODS)
     if isinstance(methods, str):
         methods = (methods,)
-    wanted = set(methods)
+    choices = ", ".join(METHODS)
+    try:
+        wanted = set(methods)
+    except TypeError:  # not iterable, or unhashable items
+        raise ConfigError(
+            f"curvatures(): 'methods' must be a list of method names ({choices}); "
+            f"got {shown(methods)}"
+        ) from None
     unknown = wanted - set(METHODS)
     if unknown:
-        raise ValueError(f"unknown methods {sorted(unknown)}; choose from {METHODS}")
+        raise ConfigError(
+            f"curvatures(): 'methods' must name methods among {choices}; "
+            f"got {', '.join(sorted(map(repr, unknown)))}"
+        )
     return wanted
 
 

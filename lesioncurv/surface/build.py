@@ -2,26 +2,28 @@
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from functools import partial
+from numbers import Integral
 from typing import Any
 
 import numpy as np
 from scipy import ndimage
 
 from lesioncurv.errors import LabelError, MeshError
-from lesioncurv.options import Options
+from lesioncurv.options import Location, Options, parse_choice, parse_flag, parse_number, shown
 from lesioncurv.read import Mask, read_mask
 from lesioncurv.read.io import MaskSource
 from lesioncurv.surface.canonical import canonicalise, crop_affine
 from lesioncurv.surface.component_mesh import mesh_by_component
 from lesioncurv.surface.conditioning import collapse_short_edges, remove_slivers
-from lesioncurv.surface.modes import DEFAULT_SURFACE_MODE, mode_options
+from lesioncurv.surface.modes import DEFAULT_SURFACE_MODE, SURFACE_MODES, mode_options
 from lesioncurv.surface.topology import check_closed_manifold, signed_volume
 from lesioncurv.surface.types import Surface
 
-__all__ = ["COMPONENT_RULES", "surface_from_mask"]
+__all__ = ["COMPONENT_RULES", "integer_label", "surface_from_mask"]
 
 #: How a label becomes lesions: "merge" one surface per label, "split" one per
 #: connected component.
@@ -178,24 +180,66 @@ class _Lesion:
     touches_border: bool
 
 
+@dataclass(frozen=True)
+class _Checked:
+    """``surface_from_mask``'s options, validated (connectivity as an int)."""
+
+    options: Options
+    connectivity: int
+    min_edge_fraction: float
+
+
+_CALL = Location("surface_from_mask()")
+
+
+def _checked_mode(mode: object) -> str:
+    """Return ``mode`` if it is a key of SURFACE_MODES; ConfigError naming the choices else."""
+    if isinstance(mode, str) and mode in SURFACE_MODES:
+        return mode
+    close = (
+        difflib.get_close_matches(mode, list(SURFACE_MODES), n=1) if isinstance(mode, str) else []
+    )
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    raise _CALL.key("mode").error(
+        f"must be one of {', '.join(SURFACE_MODES)}; got {shown(mode)}, an unknown surface "
+        f"mode{hint}"
+    )
+
+
 def _checked_options(
-    mode: str, options: Options | Mapping[str, Any] | None, components: str, connectivity: int
-) -> Options:
-    """Return the mode's validated options, once, before any mask is read; ValueError else."""
-    if components not in COMPONENT_RULES:
-        raise ValueError(f"components must be one of {COMPONENT_RULES}, got {components!r}")
-    if connectivity not in _CONNECTIVITY_NEIGHBOURS:
-        raise ValueError(f"connectivity must be 1, 2 or 3, got {connectivity!r}")
-    return mode_options(mode, options)
+    mode: object,
+    options: Options | Mapping[str, Any] | None,
+    components: object,
+    connectivity: object,
+    min_edge_fraction: object,
+    validate: object,
+) -> _Checked:
+    """Return the validated options, once, before any mask is read; ConfigError else.
+
+    The messages read as the configuration's: ``surface_from_mask(): 'connectivity'
+    must be one of 1, 2, 3; got 5``.
+    """
+    parse_choice(components, _CALL.key("components"), COMPONENT_RULES)
+    chosen_connectivity = parse_choice(
+        connectivity, _CALL.key("connectivity"), tuple(_CONNECTIVITY_NEIGHBOURS)
+    )
+    fraction = parse_number(min_edge_fraction, _CALL.key("min_edge_fraction"), minimum=0.0)
+    parse_flag(validate, _CALL.key("validate"))
+    chosen = mode_options(_checked_mode(mode), options)
+    return _Checked(chosen, int(chosen_connectivity), fraction)
 
 
-def _integer_label(label: object, source: str) -> int | None:
-    """Return ``label`` as an int (None stays None); LabelError when it is not a whole number."""
-    if label is None:
-        return None
-    if isinstance(label, bool | np.bool_) or not float(label).is_integer():  # type: ignore[arg-type]
-        raise LabelError(f"{source}: label must be an integer, got {label!r}")
-    return int(label)  # type: ignore[call-overload]
+def integer_label(label: object, source: str) -> int:
+    """Return ``label`` as an int; LabelError unless it is an integer (numpy's too).
+
+    A float is refused even when whole (``1.0``): a label is an identity, and
+    a float there is a mistake upstream (an image's values, a mean). So is a
+    boolean, although Python counts ``True`` as 1.
+    """
+    value = label.item() if isinstance(label, np.ndarray) and label.ndim == 0 else label
+    if isinstance(value, bool) or not isinstance(value, Integral):
+        raise LabelError(f"{source}: label must be an integer, got {shown(label)}")
+    return int(value)
 
 
 def _lesions_of_label(
@@ -287,7 +331,8 @@ def surface_from_mask(
     mask : Mask or anything :func:`lesioncurv.read_mask` accepts
         The label mask.
     label : int, optional
-        The label to mesh. None (default) meshes every nonzero label.
+        The label to mesh (a Python or numpy integer; a float, even ``1.0``, or
+        a bool is refused). None (default) meshes every nonzero label.
     components : {"merge", "split"}
         "merge": one surface per label (which may have several closed sheets).
         "split": one surface per connected component of each label, largest
@@ -318,9 +363,11 @@ def surface_from_mask(
     Raises
     ------
     LabelError
-        ``label`` is absent, or the mask has no nonzero voxel.
-    ValueError, ConfigError
-        Unknown ``mode``, ``components`` or ``connectivity``; a bad option.
+        ``label`` is not an integer or is absent, or the mask has no nonzero voxel.
+    ConfigError
+        Unknown ``mode``, ``components`` or ``connectivity``, a negative or
+        non-finite ``min_edge_fraction``, a ``validate`` that is not a bool, or
+        a bad option; the message names the argument, its value and the choices.
 
     Notes
     -----
@@ -330,13 +377,14 @@ def surface_from_mask(
     permuted, reflected or zero-padded versions of one mask give mirrored or
     identical meshes.
     """
-    chosen = _checked_options(mode, options, components, connectivity)
+    checked = _checked_options(mode, options, components, connectivity, min_edge_fraction, validate)
+    connectivity = checked.connectivity
     mask_object: Mask = read_mask(mask)
     source = mask_object.source
     labels, affine = canonicalise(mask_object.labels, mask_object.affine)
-    boxes = _label_boxes(labels, _integer_label(label, source), source)
-    min_edge_length = min_edge_fraction * float(mask_object.spacing.min())
-    build = partial(_lesion_surface, mode=mode, options=chosen, connectivity=connectivity)
+    boxes = _label_boxes(labels, None if label is None else integer_label(label, source), source)
+    min_edge_length = checked.min_edge_fraction * float(mask_object.spacing.min())
+    build = partial(_lesion_surface, mode=mode, options=checked.options, connectivity=connectivity)
     build = partial(build, min_edge_length=min_edge_length, validate=validate, source=source)
     return [
         build(lesion, what=what)
