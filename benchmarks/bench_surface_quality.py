@@ -14,6 +14,9 @@ For every surface mode and every lesion (label) of a set of masks, against the
   affine leaves ~1e-9 in the area;
 - volume — the largest |V / V_voxels − 1| over the lesions (%), and the same
   against the raw mesh's volume;
+- fragments — lesions where detached fragments of the smoothed mesh (small
+  outward sheets beyond the raw mesh's, e.g. a spicule tip cut off at a neck)
+  were dropped to keep the topology;
 - fallbacks — lesions where a component had to be meshed with less
   smoothing, unsmoothed or raw to keep the mask's topology.
 
@@ -85,6 +88,7 @@ class Tally:
     extra_sheets: int = 0
     chi_changes: int = 0
     slivers: int = 0
+    fragments: int = 0
     fallbacks: int = 0
     mirror: dict[str, float] = field(default_factory=lambda: {"flip": 0.0, "reflect": 0.0})
     volume_vs_voxels: float = 0.0
@@ -118,6 +122,7 @@ def tally_mode(mode: str, masks: Iterable[Path], tally: Tally) -> None:
             tally.extra_sheets += sheets > raw_sheets
             tally.chi_changes += chi != raw_chi
             tally.slivers += has_sliver(surface.vertices, surface.faces)
+            tally.fragments += bool(surface.info.get("fragments_removed"))
             tally.fallbacks += bool(surface.info.get("topology_fallbacks"))
             volume, area = volume_and_area(surface.vertices, surface.faces)
             for twin, kind in zip(twins, ("flip", "reflect"), strict=True):
@@ -161,10 +166,11 @@ def main() -> None:
     args = parser.parse_args()
     sets = mask_sets(args.lidc, args.cohort_per_class, args.lidc_limit)
     print(
-        "| masks | mode | lesions | failures | extra sheets | χ changes | slivers | fallbacks "
-        "| mirror ΔV, ΔA: flip / reflect | max ΔV vs voxels | max ΔV vs raw | time (s) |"
+        "| masks | mode | lesions | failures | extra sheets | χ changes | slivers | fragments "
+        "| fallbacks | mirror ΔV, ΔA: flip / reflect | max ΔV vs voxels | max ΔV vs raw "
+        "| time (s) |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for set_name, masks in sets.items():
         for mode in args.modes.split(","):
             tally = Tally()
@@ -172,7 +178,8 @@ def main() -> None:
             print(
                 f"| {set_name} | {mode} | {tally.lesions} | {len(tally.failures)} | "
                 f"{tally.extra_sheets} | {tally.chi_changes} | {tally.slivers} | "
-                f"{tally.fallbacks} | {tally.mirror['flip']:.0e} / {tally.mirror['reflect']:.0e} | "
+                f"{tally.fragments} | {tally.fallbacks} | "
+                f"{tally.mirror['flip']:.0e} / {tally.mirror['reflect']:.0e} | "
                 f"{100 * tally.volume_vs_voxels:.2f}% | "
                 f"{100 * tally.volume_vs_raw:.2f}% | {tally.seconds:.1f} |",
                 flush=True,

@@ -183,8 +183,28 @@ def _identity_cells(
     }
 
 
+#: A surface whose enclosed volume is further than this fraction from the
+#: lesion's voxel volume gets a row warning. Smoothed surfaces keep the voxel
+#: volume within 3 % on the 3,694 LIDC-IDRI development annotations; a lesion
+#: only a few voxels thick (a 2 × 2-voxel rod keeps 41 %) is thinned by the
+#: smoothing beyond what the bounded level shift gives back.
+VOLUME_WARNING_FRACTION = 0.05
+
+
+def _volume_note(volume: float, voxel_volume: float) -> str:
+    """Return a warning when the surface's volume is far from the voxel volume ("" if not)."""
+    if not voxel_volume > 0 or abs(volume / voxel_volume - 1.0) <= VOLUME_WARNING_FRACTION:
+        return ""
+    change = 100.0 * (volume / voxel_volume - 1.0)
+    return (
+        f"its volume {volume:.4g} mm^3 is {abs(change):.0f} % "
+        f"{'below' if change < 0 else 'above'} the voxel volume {voxel_volume:.4g} mm^3 "
+        "(a part a few voxels thin is thinned by the smoothing; the raw mesh keeps it)"
+    )
+
+
 def _surface_cells(
-    named: NamedSurface, options: DescriptorOptions, *, r_eq: float
+    named: NamedSurface, options: DescriptorOptions, *, r_eq: float, voxel_volume: float
 ) -> tuple[dict[str, Any], str]:
     """Return the columns of one named surface and a warning about them ("" if none)."""
     name, surface = named.name, named.surface
@@ -213,6 +233,8 @@ def _surface_cells(
     cells.update(descriptors)
     nonfinite = sum(1 for value in descriptors.values() if not np.isfinite(value))
     notes = [f"{nonfinite} descriptors are NaN (see n_nonfinite columns)"] if nonfinite else []
+    if surface.mode != "raw":
+        notes.append(_volume_note(cells[f"{name}_mesh_volume"], voxel_volume))
     listed = surface.info.get("topology_fallbacks")
     fallbacks = [str(mode) for mode in listed] if isinstance(listed, list) else []
     if fallbacks:
@@ -222,7 +244,12 @@ def _surface_cells(
             f"{len(fallbacks)} component(s) meshed with {', '.join(sorted(set(fallbacks)))} "
             "to keep the mask's topology"
         )
-    return cells, "; ".join(f"{name}: {note}" for note in notes)
+    fragments = surface.info.get("fragments_removed")
+    if isinstance(fragments, int) and fragments > 0:
+        # Small pieces the smoothing cut off (a spicule tip at its neck): the
+        # rest of the surface kept its smoothing.
+        notes.append(f"{fragments} detached fragment(s) dropped to keep the mask's topology")
+    return cells, "; ".join(f"{name}: {note}" for note in notes if note)
 
 
 def _compact_cells(
@@ -283,7 +310,12 @@ def _lesion_row(
     if config["descriptor_set"] == "compact":
         surfaces = ()
     for named in surfaces:
-        cells, warning = _surface_cells(named, config.descriptors, r_eq=r_eq)
+        cells, warning = _surface_cells(
+            named,
+            config.descriptors,
+            r_eq=r_eq,
+            voxel_volume=shape[f"{SHAPE_PREFIX}voxel_volume"],
+        )
         row.update(cells)
         if warning:
             warnings.append(warning)

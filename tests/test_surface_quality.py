@@ -214,3 +214,76 @@ def test_mirror_images_give_the_same_row_within_the_cohorts_spread(tmp_path):
             scale = max(spread[key], 1e-6 * max(abs(a), 1.0))
             worst = max(worst, abs(a - b) / scale)
     assert worst <= 1e-6
+
+
+def _spheres(*spheres: tuple[float, float, bool]) -> tuple[np.ndarray, np.ndarray]:
+    """Return one mesh of icospheres (radius, x offset, outward?), far enough apart or nested."""
+    import trimesh
+
+    all_vertices, all_faces, offset = [], [], 0
+    for radius, shift, outward in spheres:
+        ball = trimesh.creation.icosphere(subdivisions=2, radius=radius)
+        faces = ball.faces if outward else ball.faces[:, ::-1]
+        all_vertices.append(ball.vertices + [shift, 0.0, 0.0])
+        all_faces.append(faces + offset)
+        offset += len(ball.vertices)
+    return np.concatenate(all_vertices), np.concatenate(all_faces)
+
+
+def test_drop_fragments_keeps_the_lesion_and_its_cavity_and_drops_small_outward_pieces():
+    from lesioncurv.surface.component_mesh import FRAGMENT_VOLUME_FRACTION, drop_fragments
+
+    body_and_tip = _spheres((8.0, 0.0, True), (1.5, 20.0, True))
+    vertices, faces, dropped = drop_fragments(*body_and_tip, outward_sheets=1, sheets=1)
+    assert dropped == 1
+    assert mesh_topology(vertices, faces) == mesh_topology(*_spheres((8.0, 0.0, True)))
+    assert signed_volume(vertices, faces) == pytest.approx(signed_volume(*_spheres((8, 0, True))))
+    # A cavity (inward sheet) is the mask's; only the outward fragment goes.
+    hollow = _spheres((8.0, 0.0, True), (4.0, 0.0, False), (1.5, 20.0, True))
+    vertices, faces, dropped = drop_fragments(*hollow, outward_sheets=1, sheets=2)
+    assert dropped == 1
+    assert mesh_topology(vertices, faces).sheets == 2
+    assert signed_volume(vertices, faces) < signed_volume(*_spheres((8, 0, True)))
+    # A piece larger than the fraction is part of the lesion: nothing is dropped.
+    assert (1.5 / 8.0) ** 3 < FRAGMENT_VOLUME_FRACTION < (4.0 / 8.0) ** 3
+    two_parts = _spheres((8.0, 0.0, True), (4.0, 20.0, True))
+    assert drop_fragments(*two_parts, outward_sheets=1, sheets=1)[2] == 0
+    # No extra outward sheet, or a count the drop cannot reach: unchanged.
+    assert drop_fragments(*body_and_tip, outward_sheets=2, sheets=2)[2] == 0
+    assert drop_fragments(*body_and_tip, outward_sheets=1, sheets=3)[2] == 0
+
+
+def test_a_spicule_tip_cut_off_at_its_neck_is_dropped_not_a_topology_fallback():
+    # The detail margin erodes a thin spicule; where it narrows, the tip's
+    # eroded core comes off the body as a closed sheet of its own. Dropping
+    # that fragment keeps the σ = 3 mm body; falling back to the unsmoothed
+    # `sdf` mesh (as before) made the whole surface depend on pose and offset.
+    from phantoms.cohort import draw_lesion
+    from phantoms.render import render_mask
+
+    shape, _, _ = draw_lesion("spiculated", np.random.default_rng([0, 3, 1]))
+    mask = render_mask(shape, spacing=(1.0, 1.0, 1.0), offset=(0.0, 0.0, 0.0), margin=3)
+    surface = surface_from_mask(mask)[0]
+    raw = surface_from_mask(mask, mode="raw")[0]
+    assert surface.info["topology_fallbacks"] == []
+    assert surface.info["fragments_removed"] == 1
+    assert surface.info["sigma_mm"] == 3.0
+    assert mesh_topology(surface.vertices, surface.faces) == mesh_topology(raw.vertices, raw.faces)
+    volume = signed_volume(surface.vertices, surface.faces)
+    assert volume == pytest.approx(signed_volume(raw.vertices, raw.faces), rel=0.03)
+
+
+def test_a_surface_far_from_the_voxel_volume_is_warned_in_the_row():
+    # A rod two voxels thick: the smoothed surface keeps 41 % of it.
+    from lesioncurv import extract
+
+    rod = np.zeros((12, 12, 110), dtype=np.uint8)
+    rod[5:7, 5:7, 5:105] = 1
+    row = extract(read_mask(rod, spacing=(1.0, 1.0, 1.0)))[0]
+    assert row["status"] == "ok"
+    assert row["sdf_gauss_detail_mesh_volume"] < 0.5 * row["shape_voxel_volume"]
+    assert "sdf_gauss_detail: its volume" in row["warnings"]
+    assert "below the voxel volume 400 mm^3" in row["warnings"]
+    assert row["warnings"].isascii()  # CSV cells stay readable in any locale and in Excel
+    ball = extract(ROOT / "phantoms" / "data" / "sphere_r10_aniso.nii.gz")[0]
+    assert ball["warnings"] == ""

@@ -8,8 +8,10 @@ connectivity) is meshed on its own crop, so that
 - smoothing cannot join two components or move one onto another's sheet;
 - every component gets the sheets and the Euler characteristic of its raw
   marching-cubes mesh (the mask's own topology): a smoothed mode whose mesh
-  differs — specks removed first — is retried with less smoothing, then
-  unsmoothed, then raw, and the fallback is recorded;
+  differs — specks removed first, then detached fragments (small outward
+  sheets beyond the raw mesh's, e.g. a spicule tip the detail margin cut off
+  at a neck) — is retried with less smoothing, then unsmoothed, then raw, and
+  the fallback is recorded;
 - the component is meshed in a content-chosen orientation
   (:func:`~lesioncurv.surface.canonical.canonical_flips`), so a mask and its
   mirror image give exactly mirrored meshes in every mode.
@@ -38,6 +40,12 @@ MeshResult = tuple[np.ndarray, np.ndarray, dict[str, Any]]
 #: mask (a single voxel's raw octahedron holds 1/6 of a voxel).
 SPECK_VOXEL_FRACTION = 0.125
 
+#: Outward sheets beyond the raw mesh's count are detached fragments of the
+#: component (dropped, keeping the smoothing everywhere else) when together
+#: they enclose at most this fraction of the rest's volume; a larger piece is
+#: part of the lesion, and the component is meshed with less smoothing instead.
+FRAGMENT_VOLUME_FRACTION = 0.02
+
 
 @dataclass(frozen=True)
 class MeshTopology:
@@ -45,6 +53,14 @@ class MeshTopology:
 
     sheets: int
     euler_characteristic: int
+
+
+@dataclass(frozen=True)
+class _Reference:
+    """The raw mesh's topology and its number of outward (positive-volume) sheets."""
+
+    topology: MeshTopology
+    outward_sheets: int
 
 
 def _sheet_of_faces(faces: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
@@ -71,16 +87,51 @@ def _compact(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.nd
     return vertices[used], index[faces]
 
 
+def _sheet_volumes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(volume, sheet)``: each sheet's signed enclosed volume and each face's sheet."""
+    count, sheet = _sheet_of_faces(faces, len(vertices))
+    return np.bincount(sheet, weights=face_volumes(vertices, faces), minlength=count), sheet
+
+
+def _reference(vertices: np.ndarray, faces: np.ndarray) -> _Reference:
+    volume, _ = _sheet_volumes(vertices, faces)
+    return _Reference(mesh_topology(vertices, faces), int(np.count_nonzero(volume > 0)))
+
+
+def drop_fragments(
+    vertices: np.ndarray, faces: np.ndarray, *, outward_sheets: int, sheets: int
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Return ``(vertices, faces, dropped)``: the mesh without its detached fragments.
+
+    The fragments are the smallest outward sheets beyond ``outward_sheets``,
+    dropped only when that leaves ``sheets`` sheets and they enclose at most
+    :data:`FRAGMENT_VOLUME_FRACTION` of the rest's volume (else nothing is
+    dropped).
+    """
+    volume, sheet = _sheet_volumes(vertices, faces)
+    outward = np.flatnonzero(volume > 0)
+    extra = len(outward) - outward_sheets
+    if extra <= 0 or len(volume) - extra != sheets:
+        return vertices, faces, 0
+    fragments = outward[np.argsort(volume[outward], kind="stable")[:extra]]
+    fragment_volume = volume[fragments].sum()
+    if fragment_volume > FRAGMENT_VOLUME_FRACTION * (volume.sum() - fragment_volume):
+        return vertices, faces, 0
+    kept = np.ones(len(volume), dtype=bool)
+    kept[fragments] = False
+    kept_vertices, kept_faces = _compact(vertices, faces[kept[sheet]])
+    return kept_vertices, kept_faces, extra
+
+
 def drop_specks(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     """Return ``(vertices, faces, dropped)``: the mesh without sheets smaller than a speck.
 
     Vertices are in voxel index units; a sheet whose enclosed volume is below
     :data:`SPECK_VOXEL_FRACTION` of a voxel is removed.
     """
-    count, sheet = _sheet_of_faces(faces, len(vertices))
-    if count <= 1:
+    volume, sheet = _sheet_volumes(vertices, faces)
+    if len(volume) <= 1:
         return vertices, faces, 0
-    volume = np.bincount(sheet, weights=face_volumes(vertices, faces), minlength=count)
     speck = np.abs(volume) < SPECK_VOXEL_FRACTION
     if not speck.any():
         return vertices, faces, 0
@@ -115,7 +166,7 @@ def _mesh_one_component(
     flipped = np.ascontiguousarray(
         region[tuple(slice(None, None, -1) if f else slice(None) for f in flips)]
     )
-    reference: MeshTopology | None = None
+    reference: _Reference | None = None
     for name, attempt_options in _attempts(mode, options):
         vertices, faces, info = run_mode(
             name, flipped, region_affine, connectivity=connectivity, options=attempt_options
@@ -125,10 +176,20 @@ def _mesh_one_component(
         vertices, faces, specks = drop_specks(vertices, faces)
         info["specks_removed"] = specks
         if reference is None:
-            reference = mesh_topology(
+            reference = _reference(
                 *run_mode("raw", flipped, region_affine, connectivity=connectivity)[:2]
             )
-        if mesh_topology(vertices, faces) == reference:
+        if mesh_topology(vertices, faces) == reference.topology:
+            break
+        kept_vertices, kept_faces, fragments = drop_fragments(
+            vertices,
+            faces,
+            outward_sheets=reference.outward_sheets,
+            sheets=reference.topology.sheets,
+        )
+        if fragments and mesh_topology(kept_vertices, kept_faces) == reference.topology:
+            vertices, faces = kept_vertices, kept_faces
+            info["fragments_removed"] = fragments
             break
     if name != mode:
         info["topology_fallback"] = name
@@ -166,8 +227,8 @@ def mesh_by_component(
     tuple
         Vertices in ``region``'s index frame, outward faces, and ``info``: the
         mode's own info of the largest component, plus ``components`` (count),
-        ``specks_removed`` and ``topology_fallbacks`` (one entry per component
-        that needed one, e.g. ``"sdf {...}"``).
+        ``specks_removed``, ``fragments_removed`` and ``topology_fallbacks``
+        (one entry per component that needed one, e.g. ``"sdf {...}"``).
     """
     chosen = mode_options(mode, options).to_mapping()
     structure = ndimage.generate_binary_structure(3, connectivity)
@@ -178,7 +239,7 @@ def mesh_by_component(
     all_faces: list[np.ndarray] = []
     offset = 0
     fallbacks: list[str] = []
-    specks = 0
+    specks = fragments = 0
     info: dict[str, Any] = {}
     for value in np.argsort(-sizes, kind="stable") + 1:
         box = boxes[value - 1]
@@ -194,12 +255,18 @@ def mesh_by_component(
         if not info:
             info = {k: v for k, v in component_info.items() if k != "topology_fallback"}
         specks += int(component_info.get("specks_removed", 0))
+        fragments += int(component_info.get("fragments_removed", 0))
         if "topology_fallback" in component_info:
             fallbacks.append(str(component_info["topology_fallback"]))
         all_vertices.append(vertices + start)
         all_faces.append(faces + offset)
         offset += len(vertices)
     info.update(
-        {"components": int(count), "specks_removed": specks, "topology_fallbacks": fallbacks}
+        {
+            "components": int(count),
+            "specks_removed": specks,
+            "fragments_removed": fragments,
+            "topology_fallbacks": fallbacks,
+        }
     )
     return np.concatenate(all_vertices), np.concatenate(all_faces), info
