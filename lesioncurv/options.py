@@ -177,7 +177,11 @@ def parse_choice(value: Any, at: Location, choices: Sequence[Any]) -> Any:
     hint = ""
     if isinstance(value, str):
         close = difflib.get_close_matches(value, [str(c) for c in choices], n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        if close and close[0] == value:
+            # The text of a number choice, e.g. '2' from a YAML string or a CSV cell.
+            hint = f" (did you mean the number {value}, without quotes?)"
+        elif close:
+            hint = f" (did you mean {close[0]!r}?)"
     listing = ", ".join(str(c) for c in choices)
     raise at.error(f"must be one of {listing}; got {shown(value)}{hint}")
 

@@ -256,3 +256,13 @@ def test_surface_mode_options_objects():
     with pytest.raises(ValueError, match="unknown surface mode"):
         mode_options("smooth")
     assert TaubinOptions().smoothing_mm == AUTO
+
+
+def test_a_number_choice_given_as_text_gets_a_useful_hint():
+    hint = r"got '3' \(did you mean the number 3, without quotes\?\)"
+    with pytest.raises(ConfigError, match=hint):
+        mode_options("sdf", {"interpolation_order": "3"})
+    from lesioncurv.options import parse_choice
+
+    with pytest.raises(ConfigError, match=r"did you mean 'sdf_gauss'\?"):
+        parse_choice("sdf_gaus", Location("f.yaml", "mode"), ["sdf", "sdf_gauss"])
