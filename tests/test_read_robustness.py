@@ -198,3 +198,10 @@ def test_non_numeric_spacing_is_a_geometry_error(spacing):
 def test_non_numeric_affine_is_a_geometry_error():
     with pytest.raises(MaskGeometryError, match=r"<numpy array>: affine must be a 4x4"):
         read_mask(np.ones((2, 2, 2), np.uint8), affine="eye")
+
+
+@pytest.mark.parametrize("tolerance", ["x", None, True, float("nan"), -1.0])
+def test_check_same_geometry_refuses_a_tolerance_that_is_no_number(tolerance):
+    grid = np.zeros((4, 4, 4), dtype=np.uint8)
+    with pytest.raises(MaskGeometryError, match="geometry tolerance must be a finite number"):
+        check_same_geometry(grid, grid, tolerance=tolerance)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import errno
 import os
 import re
+from numbers import Real
 from pathlib import Path
 from typing import Any
 
@@ -180,8 +181,11 @@ def check_same_geometry(
         Different grid sizes, or an affine that places the grid elsewhere;
         the message says what differs (size, spacing, origin, direction).
     """
-    if not (np.isfinite(tolerance) and tolerance >= 0):
-        raise MaskGeometryError(f"geometry tolerance must be finite and >= 0, got {tolerance!r}")
+    is_number = isinstance(tolerance, Real) and not isinstance(tolerance, bool)
+    if not (is_number and np.isfinite(tolerance) and tolerance >= 0):
+        raise MaskGeometryError(
+            f"geometry tolerance must be a finite number >= 0, got {tolerance!r}"
+        )
     image_shape, image_affine, image_name = read_geometry(image, role="image")
     mask_shape, mask_affine, mask_name = read_geometry(mask, role="mask")
     if tuple(image_shape) != tuple(mask_shape):
