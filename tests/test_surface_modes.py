@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from lesioncurv import DEFAULT_SURFACE_MODE, SURFACE_MODES, Mask, read_mask, surface_from_mask
+from lesioncurv.errors import ConfigError
 from lesioncurv.surface.conditioning import area_spread, clear_level, collapse_short_edges
 from lesioncurv.surface.topology import manifold_report, signed_volume, surface_area
 
@@ -59,7 +60,7 @@ def test_mode_registry():
     assert len(SMOOTHING_MODES) >= 3
     for name, spec in SURFACE_MODES.items():
         assert spec.name == name and spec.summary
-    with pytest.raises(ValueError, match="unknown surface mode"):
+    with pytest.raises(ConfigError, match="unknown surface mode"):
         surface_from_mask(_ball(3, (1, 1, 1)), mode="nope")
     with pytest.raises(ValueError, match="no option"):
         surface_from_mask(_ball(3, (1, 1, 1)), mode="sdf_gauss", options={"sigma": 1.0})

@@ -785,15 +785,13 @@ def mode_options(
 
     Raises
     ------
-    ValueError
-        Unknown ``mode``.
     ConfigError
-        An option the mode does not have, a bad value, or the options object
-        of another mode.
+        Unknown ``mode`` (a ``ValueError`` too), an option the mode does not
+        have, a bad value, or the options object of another mode.
     """
     spec = SURFACE_MODES.get(mode)
     if spec is None:
-        raise ValueError(f"unknown surface mode {mode!r}; choose one of {sorted(SURFACE_MODES)}")
+        raise ConfigError(f"unknown surface mode {mode!r}; choose one of {sorted(SURFACE_MODES)}")
     where = f"<{mode} options>" if where is None else where
     if isinstance(options, Options) and not isinstance(options, spec.options):
         raise ConfigError(
