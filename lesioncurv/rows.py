@@ -199,7 +199,8 @@ def _volume_note(volume: float, voxel_volume: float) -> str:
     return (
         f"its volume {volume:.4g} mm^3 is {abs(change):.0f} % "
         f"{'below' if change < 0 else 'above'} the voxel volume {voxel_volume:.4g} mm^3 "
-        "(a part a few voxels thin is thinned by the smoothing; the raw mesh keeps it)"
+        "(parts a few voxels thin lose volume to smoothing, voxels joined only by an edge "
+        "or a corner to any surface)"
     )
 
 
