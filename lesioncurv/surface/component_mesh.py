@@ -94,8 +94,11 @@ def _sheet_volumes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray,
 
 
 def _reference(vertices: np.ndarray, faces: np.ndarray) -> _Reference:
+    """Return the raw mesh's topology and outward sheets (its sheets found once)."""
+    faces = np.asarray(faces, dtype=np.int64)
     volume, _ = _sheet_volumes(vertices, faces)
-    return _Reference(mesh_topology(vertices, faces), int(np.count_nonzero(volume > 0)))
+    topology = MeshTopology(len(volume), euler_characteristic(faces))
+    return _Reference(topology, int(np.count_nonzero(volume > 0)))
 
 
 def drop_fragments(
