@@ -234,8 +234,9 @@ def _surface_cells(
     cells.update(descriptors)
     nonfinite = sum(1 for value in descriptors.values() if not np.isfinite(value))
     notes = [f"{nonfinite} descriptors are NaN (see n_nonfinite columns)"] if nonfinite else []
-    if surface.mode != "raw":
-        notes.append(_volume_note(cells[f"{name}_mesh_volume"], voxel_volume))
+    volume = cells[f"{name}_mesh_volume"]
+    if surface.mode != "raw" and (note := _volume_note(volume, voxel_volume)):
+        notes.append(note)
     listed = surface.info.get("topology_fallbacks")
     fallbacks = [str(mode) for mode in listed] if isinstance(listed, list) else []
     if fallbacks:
@@ -250,7 +251,7 @@ def _surface_cells(
         # Small pieces the smoothing cut off (a spicule tip at its neck): the
         # rest of the surface kept its smoothing.
         notes.append(f"{fragments} detached fragment(s) dropped to keep the mask's topology")
-    return cells, "; ".join(f"{name}: {note}" for note in notes if note)
+    return cells, "; ".join(f"{name}: {note}" for note in notes)
 
 
 def _compact_cells(
