@@ -167,8 +167,12 @@ def parse_integer(
     return int(value)
 
 
-def parse_choice(value: Any, at: Location, choices: Sequence[Any]) -> Any:
-    """Return ``value`` if it is one of ``choices`` (strings, or integers: ``True`` is no ``1``)."""
+def parse_choice(value: Any, at: Location, choices: Sequence[Any], *, refused: str = "") -> Any:
+    """Return ``value`` if it is one of ``choices`` (strings, or integers: ``True`` is no ``1``).
+
+    ``refused`` names what an unknown value is in the error (e.g. "an unknown
+    surface mode": ``got 'sdf_gaus', an unknown surface mode (did you mean …)``).
+    """
     candidate = value
     if not isinstance(value, bool | str) and _is_integral(value):
         candidate = int(value)  # 3.0 is the choice 3
@@ -183,7 +187,8 @@ def parse_choice(value: Any, at: Location, choices: Sequence[Any]) -> Any:
         elif close:
             hint = f" (did you mean {close[0]!r}?)"
     listing = ", ".join(str(c) for c in choices)
-    raise at.error(f"must be one of {listing}; got {shown(value)}{hint}")
+    what = f", {refused}" if refused else ""
+    raise at.error(f"must be one of {listing}; got {shown(value)}{what}{hint}")
 
 
 def _is_integral(value: Any) -> bool:

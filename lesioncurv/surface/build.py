@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from functools import partial
@@ -194,16 +193,8 @@ _CALL = Location("surface_from_mask()")
 
 def _checked_mode(mode: object) -> str:
     """Return ``mode`` if it is a key of SURFACE_MODES; ConfigError naming the choices else."""
-    if isinstance(mode, str) and mode in SURFACE_MODES:
-        return mode
-    close = (
-        difflib.get_close_matches(mode, list(SURFACE_MODES), n=1) if isinstance(mode, str) else []
-    )
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
-    raise _CALL.key("mode").error(
-        f"must be one of {', '.join(SURFACE_MODES)}; got {shown(mode)}, an unknown surface "
-        f"mode{hint}"
-    )
+    refused = "an unknown surface mode"
+    return str(parse_choice(mode, _CALL.key("mode"), tuple(SURFACE_MODES), refused=refused))
 
 
 def _checked_options(
