@@ -11,6 +11,7 @@ from __future__ import annotations
 import errno
 import os
 import re
+from collections.abc import Sequence
 from numbers import Real
 from pathlib import Path
 from typing import Any
@@ -154,6 +155,17 @@ def _file_geometry(path: Path, *, role: str) -> tuple[tuple[int, int, int], np.n
     return shape_3d(tuple(int(n) for n in reader.GetSize()), source=name, kind=role), affine, name
 
 
+def _corner_separation(
+    first: np.ndarray, second: np.ndarray, shape: Sequence[int], *, margin: float
+) -> float:
+    """Return the largest distance (mm) between where two index→world affines put a grid's
+    corners: its corner voxels' centres pushed out by ``margin`` voxels along each axis."""
+    axes = [[-margin, n - 1 + margin] for n in shape]
+    corners = np.array(np.meshgrid(*axes, indexing="ij")).reshape(3, -1)
+    corners = np.vstack([corners, np.ones((1, 8))])
+    return float(np.linalg.norm((first @ corners - second @ corners)[:3], axis=0).max())
+
+
 def check_same_geometry(
     image: MaskSource,
     mask: MaskSource,
@@ -193,9 +205,7 @@ def check_same_geometry(
             f"{image_name}: image grid {tuple(image_shape)} differs from mask {mask_name} "
             f"grid {tuple(mask_shape)}"
         )
-    corners = np.array(np.meshgrid(*[[0, n - 1] for n in mask_shape], indexing="ij"))
-    corners = np.vstack([corners.reshape(3, -1), np.ones((1, 8))])
-    distance = np.linalg.norm((image_affine @ corners - mask_affine @ corners)[:3], axis=0).max()
+    distance = _corner_separation(image_affine, mask_affine, mask_shape, margin=0.0)
     spacing = np.linalg.norm(mask_affine[:3, :3], axis=0).min()
     if not distance <= tolerance * spacing:
         differences = "; ".join(_geometry_differences(image_affine, mask_affine))
@@ -663,10 +673,8 @@ def _xform_disagreement(header: Any, shape: tuple[int, ...]) -> tuple[str, ...]:
         qform, sform = header.get_qform(), header.get_sform()
     except (KeyError, ValueError, TypeError, AttributeError):
         return ()  # not a NIfTI header (Analyze, MINC...): one xform only
-    # The corners of the voxels at the grid's corners, where the two maps differ most.
-    corners = np.array(np.meshgrid(*[[-0.5, n - 0.5] for n in shape], indexing="ij"))
-    corners = np.vstack([corners.reshape(3, -1), np.ones((1, 8))])
-    distance = float(np.linalg.norm(((qform - sform) @ corners)[:3], axis=0).max())
+    # The outer corners of the grid's corner voxels, where the two maps differ most.
+    distance = _corner_separation(qform, sform, shape, margin=0.5)
     extent = float(np.linalg.norm(sform[:3, :3] @ np.asarray(shape, dtype=np.float64)))
     if distance <= _XFORM_ATOL_MM + _XFORM_RTOL * extent:
         return ()
