@@ -160,16 +160,12 @@ def _add_config_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_run_options(parser: argparse.ArgumentParser) -> None:
+def _add_run_options(
+    parser: argparse.ArgumentParser, *, jobs_help: str = "worker processes (default: all cores)"
+) -> None:
     parser.add_argument("-o", "--output", required=True, help="output CSV (one row per lesion)")
     _add_config_options(parser)
-    parser.add_argument(
-        "-j",
-        "--jobs",
-        type=_positive_int,
-        default=None,
-        help="worker processes (default: all cores)",
-    )
+    parser.add_argument("-j", "--jobs", type=_positive_int, default=None, help=jobs_help)
     parser.add_argument(
         "--max-labels",
         type=_non_negative_int,
@@ -253,7 +249,12 @@ def _parser() -> argparse.ArgumentParser:
         help="add to an existing output: masks already in it are not run again (failed "
         "ones are), new ones are numbered after them",
     )
-    _add_run_options(extract)
+    _add_run_options(
+        extract,
+        jobs_help=f"worker processes (default: up to {IN_PROCESS_MAX_MASKS} masks run one after "
+        "another in this process unless --case-timeout or --memory-limit asks for workers; "
+        "more masks: all cores)",
+    )
 
     batch = commands.add_parser(
         "batch",
