@@ -233,7 +233,12 @@ def _parser() -> argparse.ArgumentParser:
         "masks", nargs="+", metavar="MASK", help="NIfTI/NRRD/MHA file or DICOM folder"
     )
     extract.add_argument(
-        "-l", "--label", type=_positive_int, default=None, help="only this label (default: all)"
+        "-l",
+        "--label",
+        type=_positive_int,
+        default=None,
+        help="only this label (default: the configuration's labels, every label unless it lists "
+        "some)",
     )
     existing = extract.add_mutually_exclusive_group()
     existing.add_argument(
