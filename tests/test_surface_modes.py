@@ -13,6 +13,8 @@ from hypothesis.extra.numpy import arrays
 from lesioncurv import DEFAULT_SURFACE_MODE, SURFACE_MODES, Mask, read_mask, surface_from_mask
 from lesioncurv.errors import ConfigError
 from lesioncurv.surface.conditioning import area_spread, clear_level, collapse_short_edges
+from lesioncurv.surface.levelset import fine_factors
+from lesioncurv.surface.modes import MAX_AUTO_NODES_PER_VOXEL, auto_fine_spacing
 from lesioncurv.surface.topology import manifold_report, signed_volume, surface_area
 
 DATA = Path(__file__).parent / "data"
@@ -353,3 +355,34 @@ def test_spicule_mode_regularises_its_triangles_by_default():
         "sdf_gauss_spicules", (1.0, 1.0, 1.0), {"edge_flips": False, "projection_order": 1}
     )
     assert median < before
+
+
+@pytest.mark.parametrize(
+    "spacing", [(1.0, 1.0, 1.0), (0.48, 0.48, 2.75), (0.7, 0.7, 5.0), (0.1, 0.1, 4.0)]
+)
+def test_auto_fine_spacing_is_the_smallest_spacing_when_one_axis_is_thick(spacing):
+    assert auto_fine_spacing(np.array(spacing)) == min(spacing)
+
+
+@pytest.mark.parametrize("spacing", [(5.0, 0.05, 1.0), (3.0, 0.3, 3.0), (0.05, 0.05, 4.0)])
+def test_auto_fine_spacing_bounds_the_nodes_per_voxel(spacing):
+    spacing = np.array(spacing)
+    target = auto_fine_spacing(spacing)
+    assert np.prod(fine_factors(spacing, spacing.min())) > MAX_AUTO_NODES_PER_VOXEL
+    assert np.prod(fine_factors(spacing, target)) <= MAX_AUTO_NODES_PER_VOXEL
+    # The smallest such spacing: a little finer puts more nodes into a voxel.
+    assert np.prod(fine_factors(spacing, 0.999 * target)) > MAX_AUTO_NODES_PER_VOXEL
+
+
+def test_two_thick_axes_mesh_a_bounded_grid():
+    # A ball 5 mm across at 5 x 0.05 x 1 mm used to be refined 100 x 1 x 20 times
+    # (about 400,000 triangles, over a minute); its surface stays closed.
+    spacing = np.array([5.0, 0.05, 1.0])
+    centre = np.array([2, 100, 5]) * spacing
+    grid = np.indices((5, 201, 11)).transpose(1, 2, 3, 0) * spacing
+    labels = (np.linalg.norm(grid - centre, axis=-1) <= 4.0).astype(np.uint8)
+    (surface,) = surface_from_mask(Mask(labels=labels, affine=np.diag([*spacing, 1.0])))
+    assert np.prod(surface.info["refinement"]) <= MAX_AUTO_NODES_PER_VOXEL
+    assert manifold_report(surface.vertices, surface.faces).ok
+    voxels = np.count_nonzero(labels) * np.prod(spacing)
+    assert abs(signed_volume(surface.vertices, surface.faces) / voxels - 1) < 0.05

@@ -49,6 +49,7 @@ from lesioncurv.surface.topology import signed_volume, surface_area
 
 __all__ = [
     "DEFAULT_SURFACE_MODE",
+    "MAX_AUTO_NODES_PER_VOXEL",
     "SURFACE_MODES",
     "LevelSetOptions",
     "RawOptions",
@@ -58,6 +59,7 @@ __all__ = [
     "SdfOptions",
     "SurfaceMode",
     "TaubinOptions",
+    "auto_fine_spacing",
     "mode_options",
     "run_mode",
 ]
@@ -88,6 +90,39 @@ def _raw(region: np.ndarray, spacing: np.ndarray, *, connectivity: int) -> MeshR
     padded = np.pad(region, 1)
     vertices, faces = binary_surface(padded, join_edge_neighbours=connectivity >= 2)
     return vertices - 1.0, faces, {}
+
+
+#: ``fine_spacing_mm: auto`` never puts more fine-grid nodes than this into one
+#: voxel. One thick axis stays below it (0.1 × 0.1 × 4 mm is 40); two thick axes
+#: multiplied it (a 5 mm ball at 5 × 0.05 × 1 mm: 100 × 1 × 20 = 2000 nodes per
+#: voxel, 400,000 triangles and minutes per surface).
+MAX_AUTO_NODES_PER_VOXEL = 64
+
+
+def auto_fine_spacing(spacing: np.ndarray) -> float:
+    """Return the fine grid's node spacing for ``fine_spacing_mm: auto``, in mm.
+
+    The smallest voxel spacing, so that slices are interpolated to the in-plane
+    resolution, unless the refinement would then put more than
+    :data:`MAX_AUTO_NODES_PER_VOXEL` nodes into a voxel: then the smallest
+    spacing that does not (found by bisection; the node count only falls as the
+    spacing grows).
+    """
+    spacing = np.asarray(spacing, dtype=np.float64)
+
+    def nodes_per_voxel(target: float) -> int:
+        return int(np.prod(fine_factors(spacing, target)))
+
+    low, high = float(spacing.min()), float(spacing.max())
+    if nodes_per_voxel(low) <= MAX_AUTO_NODES_PER_VOXEL:
+        return low
+    for _ in range(60):  # to well below a micrometre
+        middle = 0.5 * (low + high)
+        if nodes_per_voxel(middle) <= MAX_AUTO_NODES_PER_VOXEL:
+            high = middle
+        else:
+            low = middle
+    return high
 
 
 def _auto(value: float | str, fallback: float) -> float:
@@ -314,7 +349,7 @@ def _level_set_mesh(
     a thin spicule is never thinned by the shift. ``zero_set`` meshes a
     field: :func:`_relaxed_zero_set`'s signature.
     """
-    target = _auto(fine_spacing_mm, spacing.min())
+    target = _auto(fine_spacing_mm, auto_fine_spacing(spacing))
     factors = fine_factors(spacing, target)
     fine_spacing = spacing / factors
     # Enough background that the smoothed zero set cannot reach the border.
@@ -597,7 +632,8 @@ class LevelSetOptions(Options):
     fine_spacing_mm: float | str = number(
         AUTO,
         "node spacing of the fine grid in mm, ≥ 0.05 (the grid holds (extent / spacing)³ nodes); "
-        "auto: the smallest voxel spacing",
+        "auto: the smallest voxel spacing, or coarser where that would put more than 64 nodes "
+        "into one voxel",
         minimum=0.05,
         maximum=20.0,
         auto=True,
