@@ -183,8 +183,9 @@ def _introduction(groups: _ColumnGroups) -> list[str]:
         f"surface's name (`{DEFAULT_SURFACE_MODE}_` by default; a multi-scale configuration",
         "repeats them under each surface's name).",
         "Column names depend only on the configuration (surfaces, methods, percentiles,",
-        "spectrum bins), never on the data; `lesioncurv.row_columns(config)` lists them for",
-        "any configuration, and `tests/data/expected_row_columns.txt` pins the default list.",
+        "spectrum bins, `descriptors.directions`, `descriptor_set`), never on the data;",
+        "`lesioncurv.row_columns(config)` lists them for any configuration, and",
+        "`tests/data/expected_row_columns.txt` pins the default list.",
     ]
 
 

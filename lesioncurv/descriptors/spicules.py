@@ -249,7 +249,8 @@ SPICULE_COLUMNS: tuple[Column, ...] = (
         "spicule_count",
         "1",
         "spicules: connected regions above the threshold t whose peak stands ≥ 2t above the "
-        "heat-smoothed surface (t = max(0.05 R_eq, min_height_mm), scale 0.2 R_eq)",
+        "heat-smoothed surface (t = max(0.05 R_eq, half the smallest voxel spacing) in a row, "
+        "scale 0.2 R_eq)",
     ),
     Column("spicule_area_fraction", "1", "area fraction of the spicules"),
     Column("spicule_height_mean_norm", "1", "mean peak height of the spicules ÷ R_eq (0: none)"),
@@ -293,8 +294,8 @@ def spicule_descriptors(
     height : float, keyword-only
         Height threshold of a protrusion (and of a notch), × R_eq.
     min_height_mm : float, keyword-only
-        Smallest threshold in mm: e.g. half the largest voxel spacing, the
-        height of the staircase a voxel grid leaves on a smooth surface.
+        Smallest threshold in mm, against the staircase a voxel grid leaves
+        on a smooth surface (a row passes half the smallest voxel spacing).
 
     Returns
     -------
