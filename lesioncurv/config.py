@@ -50,6 +50,7 @@ from lesioncurv.options import (
     section,
     shown,
 )
+from lesioncurv.read.validate import MAX_LABEL
 from lesioncurv.surface import COMPONENT_RULES, DEFAULT_SURFACE_MODE, SURFACE_MODES, mode_options
 
 __all__ = [
@@ -72,8 +73,6 @@ DESCRIPTOR_SETS: tuple[str, ...] = ("full", "compact")
 #: triangular family holds both the paper's H and G).
 CURVATURE_METHODS: tuple[str, ...] = tuple(METHODS)
 
-#: Largest label value (NIfTI and ITK label images are at most 32-bit).
-MAX_LABEL = 2**31
 #: Most labels listed (more: use ``labels: null``, every label).
 MAX_LABELS = 65536
 #: Most surfaces per row (each adds ~800 columns and one meshing per lesion).

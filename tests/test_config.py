@@ -145,6 +145,7 @@ def test_yaml_scientific_numbers_are_numbers(tmp_path):
         ({"percentiles": [0.5] * 200_001}, "percentiles"),
         ({"labels": [0]}, "labels[0]"),
         ({"labels": [2**31 + 1]}, "labels[0]"),
+        ({"labels": [2**31]}, "labels[0]"),  # a mask cannot hold it (read.MAX_LABEL)
         ({"labels": [1, 1]}, "labels"),
         ({"labels": "one"}, "labels[0]"),
         ({"components": "some"}, "components"),

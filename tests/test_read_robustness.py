@@ -15,10 +15,12 @@ import SimpleITK as sitk
 from lesioncurv import (
     MaskFileError,
     MaskGeometryError,
+    MaskValueError,
     check_same_geometry,
     extract,
     read_mask,
 )
+from lesioncurv.read import MAX_LABEL
 
 SERIES_UID = "1.2.826.0.1.3680043.2.1125.1.654321"
 
@@ -187,6 +189,19 @@ def test_float16_mask_gives_no_numpy_warning():
         warnings.simplefilter("error")
         mask = read_mask(np.ones((3, 3, 3), np.float16), spacing=(1, 1, 1))
     assert mask.labels.dtype == np.int32
+
+
+@pytest.mark.parametrize("dtype", [np.uint32, np.int64, np.uint64, np.float32, np.float64])
+def test_labels_beyond_the_int32_range_are_refused_whatever_the_dtype(dtype):
+    labels = np.zeros((3, 3, 3), dtype)
+    largest = 2**31 - 128 if dtype == np.float32 else MAX_LABEL  # float32 holds no 2**31 - 1
+    labels[1, 1, 1] = largest
+    assert read_mask(labels, spacing=(1, 1, 1)).labels.max() == largest
+    labels[1, 1, 1] = dtype(2**32) if np.dtype(dtype).itemsize == 8 else dtype(MAX_LABEL + 1)
+    with pytest.raises(
+        MaskValueError, match=rf"<numpy array>: label value \d+ exceeds {MAX_LABEL}"
+    ):
+        read_mask(labels, spacing=(1, 1, 1))
 
 
 @pytest.mark.parametrize("spacing", ["1,1,1", "1", ("a", 1, 1), object(), {"x": 1}])

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lesioncurv.batch.errors import CasesFileError
+from lesioncurv.read.validate import MAX_LABEL
 
 __all__ = ["CASE_ID_COLUMNS", "Case", "derive_case_id", "read_cases_csv"]
 
@@ -16,8 +17,6 @@ __all__ = ["CASE_ID_COLUMNS", "Case", "derive_case_id", "read_cases_csv"]
 CASE_ID_COLUMNS: tuple[str, ...] = ("case_id", "ID")
 #: Columns the reader consumes itself; every other column is copied to the output rows.
 _CONSUMED_COLUMNS = frozenset({"Image", "Mask", "Label", *CASE_ID_COLUMNS})
-#: Largest label a mask can hold once read (labels are read as int32 at most).
-MAX_LABEL = 2**31 - 1
 #: Suffixes stripped from a mask's file name to make its stem (longest first).
 _MASK_SUFFIXES = (".nii.gz", ".nrrd.gz", ".mha.gz", ".nii", ".nrrd", ".nhdr", ".mha", ".mhd")
 

@@ -2,5 +2,6 @@
 
 from lesioncurv.read.io import check_same_geometry, read_geometry, read_mask
 from lesioncurv.read.mask import Mask
+from lesioncurv.read.validate import MAX_LABEL
 
-__all__ = ["Mask", "check_same_geometry", "read_geometry", "read_mask"]
+__all__ = ["MAX_LABEL", "Mask", "check_same_geometry", "read_geometry", "read_mask"]

@@ -8,12 +8,18 @@ from lesioncurv.errors import MaskDimensionError, MaskGeometryError, MaskValueEr
 from lesioncurv.read.mask import Mask
 
 __all__ = [
+    "MAX_LABEL",
     "affine_from_spacing",
     "mask_from_array",
     "shape_3d",
     "squeeze_to_3d",
     "validate_affine",
 ]
+
+#: Largest label value a mask may hold: NIfTI and ITK label images are at most
+#: 32-bit, and a label is read, requested (``labels:``) and listed in a cases
+#: CSV (``Label``) within the int32 range.
+MAX_LABEL = int(np.iinfo(np.int32).max)
 
 # A 3×3 block whose determinant is below this fraction of the product of its
 # column norms is treated as singular (its axes are numerically coplanar).
@@ -108,6 +114,17 @@ def validate_affine(affine: object, *, source: str) -> np.ndarray:
     return matrix
 
 
+def _check_label_range(values: np.ndarray, *, source: str) -> None:
+    """Raise MaskValueError when a label exceeds :data:`MAX_LABEL`."""
+    # Compared in float64 for floats: the int32 maximum overflows a float16.
+    largest = values.max() if values.size else 0
+    if float(largest) > MAX_LABEL if values.dtype.kind == "f" else int(largest) > MAX_LABEL:
+        raise MaskValueError(
+            f"{source}: label value {largest:.0f} exceeds {MAX_LABEL} (labels are 32-bit "
+            "integers); renumber the labels"
+        )
+
+
 def _as_label_array(values: np.ndarray, *, source: str) -> np.ndarray:
     """Return ``values`` as a non-negative integer label array, or raise MaskValueError."""
     if values.dtype == bool:
@@ -117,6 +134,7 @@ def _as_label_array(values: np.ndarray, *, source: str) -> np.ndarray:
             raise MaskValueError(
                 f"{source}: mask has negative values (min {values.min()}); labels must be >= 0"
             )
+        _check_label_range(values, source=source)
         return values
     if np.issubdtype(values.dtype, np.floating):
         if not np.all(np.isfinite(values)):
@@ -132,9 +150,7 @@ def _as_label_array(values: np.ndarray, *, source: str) -> np.ndarray:
                 f"{source}: mask holds non-integer values (e.g. {fraction:g}); "
                 "a label mask must hold integers (threshold a probability map first)"
             )
-        # Compared in float64: the int32 maximum overflows a float16 (a numpy warning).
-        if values.size and float(values.max()) > np.iinfo(np.int32).max:
-            raise MaskValueError(f"{source}: label values exceed the int32 range")
+        _check_label_range(values, source=source)
         return values.astype(np.int32)
     raise MaskValueError(f"{source}: mask has unsupported value type {values.dtype}")
 
