@@ -116,11 +116,12 @@ def validate_affine(affine: object, *, source: str) -> np.ndarray:
 
 def _check_label_range(values: np.ndarray, *, source: str) -> None:
     """Raise MaskValueError when a label exceeds :data:`MAX_LABEL`."""
-    # Compared in float64 for floats: the int32 maximum overflows a float16.
-    largest = values.max() if values.size else 0
-    if float(largest) > MAX_LABEL if values.dtype.kind == "f" else int(largest) > MAX_LABEL:
+    # A Python int: exact for every integer dtype and for the (already integral)
+    # floats, and no float16 overflow in the comparison.
+    largest = int(values.max()) if values.size else 0
+    if largest > MAX_LABEL:
         raise MaskValueError(
-            f"{source}: label value {largest:.0f} exceeds {MAX_LABEL} (labels are 32-bit "
+            f"{source}: label value {largest} exceeds {MAX_LABEL} (labels are 32-bit "
             "integers); renumber the labels"
         )
 
