@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -236,6 +238,26 @@ def test_open_meshes_are_finite_and_flag_their_boundary() -> None:
         assert (c["projected_angle_sum"][rim] < 2 * np.pi - 1e-6).all()
         fc = face_curvatures(v, f)
         assert all(np.isfinite(value).all() for value in fc.values())
+
+
+def test_unwelded_triangle_soup_warns_and_welded_or_open_meshes_do_not() -> None:
+    v, f = meshes.icosphere(2)
+    soup_vertices = v[f].reshape(-1, 3)  # as an STL file stores them
+    soup_faces = np.arange(len(soup_vertices)).reshape(-1, 3)
+    with pytest.warns(RuntimeWarning, match=r"unwelded triangle soup") as caught:
+        c = curvatures(soup_vertices, soup_faces)
+    assert caught[0].filename == __file__  # points at the caller's line
+    assert c["boundary"].all()
+    np.testing.assert_allclose(c["H_triangular"], 0.0, atol=1e-12)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        curvatures(v, f)
+        curvatures(*meshes.spherical_cap(3))
+        # Separate triangles that share no position are not a soup of one surface.
+        curvatures(
+            [[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [5, 0, 0], [6, 0, 0], [5, 1, 0]],
+            [[0, 1, 2], [3, 4, 5]],
+        )
 
 
 def test_single_triangle_and_tiny_meshes() -> None:

@@ -405,6 +405,13 @@ def curvatures(
         On unknown ``methods``, and on the options the configuration refuses
         too (:class:`CurvatureOptions`).
 
+    Warns
+    -----
+    RuntimeWarning
+        When every vertex is on an open edge although vertices coincide: an
+        unwelded triangle soup (an STL read without merging vertices), whose
+        curvature is 0 everywhere.
+
     Notes
     -----
     Meshes of at least ``geometry.SPLIT_MIN_FACES`` faces are processed as two
@@ -456,7 +463,33 @@ def _checked_geometry(
     adjacency = _corner_adjacency(f, v.shape[0], scratch)
     start, _, dest, source = adjacency
     boundary = check_edges(f, v.shape[0], corners=(start, dest, source))
+    _warn_if_triangle_soup(v, f, boundary)
     return _mesh_geometry(v, f, boundary, normals, int(normal_iterations), scratch), adjacency
+
+
+def _warn_if_triangle_soup(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray) -> None:
+    """Warn when no face shares an edge with another although vertices coincide.
+
+    Such a mesh has every curvature 0 (each face is a flat patch of its own):
+    an unwelded triangle soup, as an STL file is read without merging its
+    vertices. A legitimately open mesh has interior vertices, so this costs
+    one ``all`` on every other mesh.
+    """
+    referenced = np.zeros(len(vertices), dtype=bool)
+    referenced[faces.reshape(-1)] = True
+    if len(faces) < 2 or not np.all(boundary[referenced]):
+        return
+    distinct = len(np.unique(vertices[referenced], axis=0))
+    if distinct < np.count_nonzero(referenced):
+        warnings.warn(
+            f"curvatures(): every vertex is on an open edge although "
+            f"{np.count_nonzero(referenced) - distinct} vertices repeat another's position: "
+            "an unwelded triangle soup (e.g. an STL read without merging vertices), whose "
+            "curvature is 0 everywhere; merge coincident vertices first "
+            "(trimesh.Trimesh(vertices, faces) merges them)",
+            RuntimeWarning,
+            stacklevel=5,  # the caller of curvatures()
+        )
 
 
 def _curvatures(
