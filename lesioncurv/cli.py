@@ -612,8 +612,11 @@ def _extract(args: argparse.Namespace) -> int:
 
 def _batch(args: argparse.Namespace) -> int:
     from lesioncurv.batch import read_cases_csv
+    from lesioncurv.errors import ConfigError
 
     cases = read_cases_csv(args.cases)
+    if os.path.exists(args.output) and os.path.samefile(args.cases, args.output):
+        raise ConfigError(f"-o {args.output} is the cases CSV; write the rows to another file")
     return _run_cases(cases, args, scheduler=args.scheduler, resume=not args.no_resume)
 
 

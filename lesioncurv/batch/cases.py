@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import csv
+import io
 import os
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +21,15 @@ CASE_ID_COLUMNS: tuple[str, ...] = ("case_id", "ID")
 _CONSUMED_COLUMNS = frozenset({"Image", "Mask", "Label", *CASE_ID_COLUMNS})
 #: Suffixes stripped from a mask's file name to make its stem (longest first).
 _MASK_SUFFIXES = (".nii.gz", ".nrrd.gz", ".mha.gz", ".nii", ".nrrd", ".nhdr", ".mha", ".mhd")
+#: A Label cell: ASCII digits, optionally ".0" as spreadsheets write integers. int() alone
+#: would also take "1_0" (10) and non-ASCII digits ("٢", 2), which do not read as written.
+_LABEL_TEXT = re.compile(r"\+?[0-9]+(\.0*)?", re.ASCII)
+#: How spreadsheet workbooks begin (xlsx and ods are ZIP archives, xls an OLE2 file).
+_WORKBOOK_STARTS = (b"PK\x03\x04", b"\xd0\xcf\x11\xe0\xa1\xb1\x1a\xe1")
+_UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
+_SAVE_AS = "save it from the spreadsheet as 'CSV UTF-8 (Comma delimited)'"
+#: Line breaks in a header name become spaces, as the output writes them in cells.
+_LINE_BREAK = re.compile(r"\r\n|\r|\n")
 
 
 @dataclass(frozen=True)
@@ -78,23 +89,16 @@ def _parse_label(text: str, where: str) -> int | None:
     """Return the label of a ``Label`` cell; an empty cell means the default (None).
 
     ``"2"`` and ``"2.0"`` (as spreadsheets write it) are label 2. A label must be
-    an integer from 1 to :data:`MAX_LABEL`, written so that it reads back as
-    itself: ``1e20`` or ``12345678901234567890`` are refused, not rounded.
+    an integer from 1 to :data:`MAX_LABEL` in ASCII digits, written so that it
+    reads back as itself: ``1e20``, ``1_0`` or ``12345678901234567890`` are
+    refused, not rounded or reinterpreted.
     """
     if text == "":
         return None
     problem = f"{where}: Label {text!r} is not a label (an integer from 1 to {MAX_LABEL})"
-    try:
-        number = int(text)
-    except ValueError:
-        try:
-            value = float(text)
-        except ValueError:
-            raise CasesFileError(problem) from None
-        # Only a plain decimal such as "3.0": exponents and huge values would be rounded.
-        if not (value.is_integer() and abs(value) <= MAX_LABEL and "e" not in text.lower()):
-            raise CasesFileError(problem) from None
-        number = int(value)
+    if not _LABEL_TEXT.fullmatch(text):
+        raise CasesFileError(problem)
+    number = int(text.partition(".")[0])
     if not 1 <= number <= MAX_LABEL:
         raise CasesFileError(problem)
     return number
@@ -115,19 +119,99 @@ def _check_repeated_lesions(cases: list[Case], lines: list[str], where: str) -> 
         first[key] = number
 
 
+def _read_text(where: str) -> str:
+    """Return a cases CSV's text, or raise CasesFileError saying what the file is instead."""
+    try:
+        with open(where, "rb") as handle:
+            data = handle.read()
+    except OSError as error:
+        raise CasesFileError(
+            f"{where}: cannot read cases CSV ({error.strerror or error})"
+        ) from error
+    unreadable = f"{where}: not a readable CSV file"
+    if data.startswith(_WORKBOOK_STARTS):
+        raise CasesFileError(f"{where}: an Excel workbook, not a CSV; {_SAVE_AS}")
+    if data.startswith(_UTF16_BOMS):
+        raise CasesFileError(f"{unreadable}: UTF-16 text (Excel's 'Unicode Text'); {_SAVE_AS}")
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        line = data.count(b"\n", 0, error.start) + 1
+        raise CasesFileError(
+            f"{unreadable}: line {line} is not UTF-8 text (byte 0x{data[error.start]:02x}); "
+            f"{_SAVE_AS} (its plain 'CSV (Comma delimited)' is not UTF-8)"
+        ) from error
+    if "\x00" in text:
+        raise CasesFileError(f"{unreadable}: it holds NUL bytes (UTF-16 text?); {_SAVE_AS}")
+    return text
+
+
+def _records(text: str, where: str) -> list[list[str]]:
+    """Return the records of a cases CSV's text; malformed quoting is refused, not guessed."""
+    # strict: an unclosed quote would otherwise swallow every following row into one cell.
+    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
+    records: list[list[str]] = []
+    start = 1
+    try:
+        for record in reader:
+            records.append(record)
+            start = reader.line_num + 1
+    except csv.Error as error:
+        raise CasesFileError(
+            f"{where}, line {start}: malformed CSV ({error}; a quote opened and not closed?)"
+        ) from None
+    return records
+
+
 def _checked_header(records: list[list[str]], where: str) -> list[str]:
-    """Return the header of a cases CSV's records, or raise CasesFileError saying what is wrong."""
+    """Return the header of a cases CSV's records, or raise CasesFileError saying what is wrong.
+
+    Names are stripped and their line breaks become spaces; a column without a
+    name is ``""`` (ignored when empty, see :func:`_row_cells`).
+    """
     if not records:
         raise CasesFileError(f"{where}: cases CSV is empty (it needs a header with 'Mask')")
-    header = [name.strip() for name in records[0]]
+    header = [_LINE_BREAK.sub(" ", name.strip()) for name in records[0]]
     if "Mask" not in header:
+        for delimiter, kind in ((";", "semicolon"), ("\t", "tab")):
+            if any(part.strip() == "Mask" for name in header for part in name.split(delimiter)):
+                raise CasesFileError(
+                    f"{where}: cases CSV is {kind}-separated; lesioncurv reads comma-separated "
+                    f"CSV, as PyRadiomics does: {_SAVE_AS} with ',' as the list separator"
+                )
         raise CasesFileError(
             f"{where}: cases CSV has no 'Mask' column (columns: {', '.join(header) or 'none'})"
         )
-    duplicated = sorted({name for name in header if header.count(name) > 1})
+    duplicated = sorted({name for name in header if name and header.count(name) > 1})
     if duplicated:
         raise CasesFileError(f"{where}: duplicate column(s) {', '.join(duplicated)}")
     return header
+
+
+def _row_cells(record: list[str], header: list[str], line: str) -> dict[str, str]:
+    """Return a record's cells by column name, refusing cells no column or path can hold.
+
+    Empty cells past the header's end and in unnamed columns are ignored (a
+    spreadsheet exports every column a sheet ever used); a value there is refused.
+    """
+    width = len(header)
+    if any(cell.strip() for cell in record[width:]):
+        raise CasesFileError(f"{line}: {len(record)} cells but {width} columns")
+    cells: dict[str, str] = {}
+    for number, (name, cell) in enumerate(zip(header, record, strict=False), start=1):
+        if name:
+            cells[name] = cell
+        elif cell.strip():
+            raise CasesFileError(
+                f"{line}: column {number} has no name in the header but holds {cell!r}; "
+                "name the column or empty it"
+            )
+    for name in sorted(_CONSUMED_COLUMNS & set(cells)):
+        if "\n" in cells[name] or "\r" in cells[name]:
+            raise CasesFileError(
+                f"{line}: '{name}' cell holds a line break (a quote opened and not closed?)"
+            )
+    return {name: cells.get(name, "") for name in header if name}
 
 
 def read_cases_csv(path: str | os.PathLike[str]) -> list[Case]:
@@ -155,18 +239,10 @@ def read_cases_csv(path: str | os.PathLike[str]) -> list[Case]:
     """
     where = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(where))
-    try:
-        with open(where, newline="", encoding="utf-8-sig") as handle:
-            records = list(csv.reader(handle))
-    except OSError as error:
-        raise CasesFileError(
-            f"{where}: cannot read cases CSV ({error.strerror or error})"
-        ) from error
-    except (UnicodeDecodeError, csv.Error) as error:
-        raise CasesFileError(f"{where}: not a readable CSV file ({error})") from error
+    records = _records(_read_text(where), where)
     header = _checked_header(records, where)
     id_column = next((name for name in CASE_ID_COLUMNS if name in header), None)
-    extra_columns = [name for name in header if name not in _CONSUMED_COLUMNS]
+    extra_columns = [name for name in header if name and name not in _CONSUMED_COLUMNS]
 
     cases: list[Case] = []
     case_lines: list[str] = []
@@ -175,9 +251,7 @@ def read_cases_csv(path: str | os.PathLike[str]) -> list[Case]:
         line = f"{where}, row {row_number} (line {row_number + 1})"
         if not any(cell.strip() for cell in record):
             continue
-        if len(record) > len(header):
-            raise CasesFileError(f"{line}: {len(record)} cells but {len(header)} columns")
-        cells = dict(zip(header, record + [""] * (len(header) - len(record)), strict=True))
+        cells = _row_cells(record, header, line)
         mask_text = cells["Mask"].strip()
         if not mask_text:
             raise CasesFileError(f"{line}: empty 'Mask' cell")

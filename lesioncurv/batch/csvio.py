@@ -55,6 +55,8 @@ REQUIRED_COLUMNS: tuple[str, ...] = ("case_id", "status", "error", "source", "la
 #: Row statuses of a finished lesion (a skipped one, under min_voxels, is not run again).
 DONE_STATUSES = frozenset({"ok", "skipped"})
 _SIDECAR_SUFFIX = ".batch.json"
+#: Output names that promise another format than the comma-separated CSV written.
+_OTHER_FORMATS = frozenset({".tsv", ".tab", ".xlsx", ".xlsm", ".xls", ".ods"})
 _SIDECAR_FORMAT = 1
 #: errno values that mean "the disk (or quota) is full".
 _NO_SPACE = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
@@ -110,6 +112,10 @@ def output_header(row_columns: Sequence[str], extra_columns: Sequence[str]) -> l
         ``row_columns`` lacks an identity column, or an extra column repeats one.
     """
     columns = list(row_columns)
+    broken = next((name for name in [*columns, *extra_columns] if _has_line_break(name)), None)
+    if broken is not None:
+        # The header must be one line: torn writes and resume are found line by line.
+        raise OutputConflictError(f"column name {broken!r} holds a line break")
     missing = [name for name in REQUIRED_COLUMNS if name not in columns]
     if missing:
         raise OutputConflictError(f"row columns lack the identity column(s) {', '.join(missing)}")
@@ -125,6 +131,44 @@ def output_header(row_columns: Sequence[str], extra_columns: Sequence[str]) -> l
     else:
         split = max(columns.index(name) for name in REQUIRED_COLUMNS) + 1
     return columns[:split] + list(extra_columns) + columns[split:]
+
+
+def _has_line_break(text: str) -> bool:
+    """Return whether a text holds a line break (which no cell of the output keeps)."""
+    return "\n" in text or "\r" in text
+
+
+def _check_output_path(path: str, case_ids: Collection[str]) -> None:
+    """Refuse an output that is a folder or named as another format, and ids the file would change.
+
+    Raises
+    ------
+    BatchError
+        The output names a folder, a file in a missing folder or a TSV or
+        spreadsheet file, or a case id holds a line break (written as a space,
+        it would not be found on resume).
+    """
+    if path.endswith(("/", os.sep)) or os.path.isdir(path):
+        raise BatchError(
+            f"{path}: is a folder; name the output file, e.g. {os.path.join(path, 'features.csv')}"
+        )
+    folder = os.path.dirname(path)
+    if folder and not os.path.isdir(folder):
+        raise BatchError(
+            f"{path}: cannot write the output (the folder {folder} does not exist; create it first)"
+        )
+    stem, extension = os.path.splitext(path)
+    if extension.lower() in _OTHER_FORMATS:
+        raise BatchError(
+            f"{path}: lesioncurv writes comma-separated CSV; name it {stem}.csv "
+            "(pandas.read_csv, R's read.csv and spreadsheets read it)"
+        )
+    broken = next((case_id for case_id in case_ids if _has_line_break(case_id)), None)
+    if broken is not None:
+        raise BatchError(
+            f"case id {broken!r} holds a line break, which the output writes as a space, so "
+            "resuming would not find the case; give it an id on one line"
+        )
 
 
 def _render_line(cells: Iterable[str]) -> str:
@@ -247,6 +291,7 @@ class ResultsFile:
         BatchError
             The output (or its folder) cannot be written.
         """
+        _check_output_path(os.fspath(path), case_ids)
         results = cls(os.fspath(path), header)
         meta = {
             "format": _SIDECAR_FORMAT,
@@ -270,14 +315,25 @@ class ResultsFile:
             results._rewrite(list(results.kept.values()))
             results._descriptor = os.open(results.path, os.O_WRONLY | os.O_APPEND)
         except OSError as error:
-            results.close()
+            results._abandon()
             raise BatchError(
                 f"{results.path}: {_write_problem(error, 'cannot write the output')}"
             ) from error
         except BaseException:
-            results.close()
+            results._abandon()
             raise
         return results
+
+    def _abandon(self) -> None:
+        """Close after a failed :meth:`open`, removing the sidecar it created.
+
+        A sidecar left behind with no rows beside it would let a later run resume
+        whatever file appears there unchecked, as after a kill while it was written.
+        """
+        self.close()
+        if self._sidecar_created:
+            with contextlib.suppress(OSError):
+                os.unlink(self.path + _SIDECAR_SUFFIX)
 
     def _lock_sidecar(self) -> None:
         """Open and lock ``<output>.batch.json`` so no second batch writes the same output."""
@@ -329,7 +385,10 @@ class ResultsFile:
                 f"this is {meta['lesioncurv_version']}; {advice}"
             )
         if previous.get("columns") != meta["columns"]:
-            raise OutputConflictError(f"{self.path} was written with other columns; {advice}")
+            difference = _column_difference(previous.get("columns") or [], meta["columns"])
+            raise OutputConflictError(
+                f"{self.path} was written with other columns ({difference}); {advice}"
+            )
 
     def _refuse_without_sidecar(self) -> None:
         """Raise OutputConflictError: rows without a sidecar cannot be checked against this run."""
@@ -503,6 +562,18 @@ def _write_problem(error: OSError, doing: str) -> str:
     if error.errno in _NO_SPACE:
         return f"{doing} (the disk or quota is full: {error.strerror})"
     return f"{doing} ({error.strerror or error})"
+
+
+def _column_difference(previous: Sequence[str], columns: Sequence[str]) -> str:
+    """Return what a run's columns add to and lack from an output's, as text."""
+    added = [name for name in columns if name not in previous]
+    lacking = [name for name in previous if name not in columns]
+    parts = [
+        f"{verb} {', '.join(names[:5])}{', ...' if len(names) > 5 else ''}"
+        for verb, names in (("adds", added), ("lacks", lacking))
+        if names
+    ]
+    return "this run " + " and ".join(parts) if parts else "the same columns in another order"
 
 
 def _first_difference(found: Sequence[str], expected: Sequence[str]) -> str:
