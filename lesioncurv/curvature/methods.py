@@ -408,9 +408,7 @@ def curvatures(
     Warns
     -----
     RuntimeWarning
-        When every vertex is on an open edge although vertices coincide: an
-        unwelded triangle soup (an STL read without merging vertices), whose
-        curvature is 0 everywhere.
+        On an unwelded triangle soup (curvature 0 everywhere).
 
     Notes
     -----
@@ -419,8 +417,7 @@ def curvatures(
     ``LESIONCURV_THREADS=1``); the split depends on the mesh only, so the bits
     do not depend on the threads. Scratch arrays are kept for the next call
     (``geometry.clear_workspaces()`` frees them); returned arrays are fresh,
-    the per-vertex scalars rows of one (k, n) array. See ``docs/methods.md``,
-    "Implementation and speed".
+    the per-vertex scalars rows of one (k, n) array (docs/methods.md, "Implementation and speed").
     """
     options = checked_options(
         "curvatures()", normals=normals, weighting=weighting, normal_iterations=normal_iterations
