@@ -816,8 +816,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"lesioncurv: error: {error}", file=sys.stderr)
         return EXIT_CASES_FAILED
     except KeyboardInterrupt as interrupt:
-        if not _reported(interrupt):
-            print("lesioncurv: interrupted; re-run the same command to resume", file=sys.stderr)
+        # extract refuses an existing output unless told to add to it.
+        how = "with --append" if args.command == "extract" else "the same command"
+        said = "" if _reported(interrupt) else "interrupted; "
+        print(f"lesioncurv: {said}re-run {how} to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
 
 

@@ -381,7 +381,14 @@ def test_an_interrupted_batch_is_reported_once(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr(lesioncurv.batch, "run_batch", interrupted)
     assert main(["extract", str(BREAST), "-o", str(tmp_path / "f.csv"), "-q"]) == 130
-    assert "interrupted" not in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "interrupted" not in err
+    # Re-running the same extract would refuse the existing output: say how instead.
+    assert "re-run with --append to resume" in err
+    cases = tmp_path / "cases.csv"
+    cases.write_text(f"Mask\n{BREAST}\n")
+    assert main(["batch", str(cases), "-o", str(tmp_path / "b.csv"), "-q"]) == 130
+    assert "re-run the same command to resume" in capsys.readouterr().err
 
     def plain(*args, **kwargs):
         raise KeyboardInterrupt

@@ -472,7 +472,8 @@ def _run(
             # The bar first, so the warning starts on a line of its own.
             record.bar.close()
             logger.warning(
-                "interrupted after %d case(s); run the same command again to resume",
+                "interrupted after %d case(s); their rows are kept, and a run with the same "
+                "output resumes after them",
                 record.ok + record.failed,
             )
             raise BatchInterrupted(str(interrupt)) from interrupt
