@@ -469,12 +469,14 @@ def _warn_if_triangle_soup(vertices: np.ndarray, faces: np.ndarray, boundary: np
 
     Such a mesh has every curvature 0 (each face is a flat patch of its own):
     an unwelded triangle soup, as an STL file is read without merging its
-    vertices. A legitimately open mesh has interior vertices, so this costs
-    one ``all`` on every other mesh.
+    vertices. A closed mesh (every surface lesioncurv builds) has no boundary
+    vertex and costs one ``any``; an open one, one pass over its faces.
     """
+    if len(faces) < 2 or not boundary.any():
+        return
     referenced = np.zeros(len(vertices), dtype=bool)
     referenced[faces.reshape(-1)] = True
-    if len(faces) < 2 or not np.all(boundary[referenced]):
+    if (referenced & ~boundary).any():
         return
     distinct = len(np.unique(vertices[referenced], axis=0))
     if distinct < np.count_nonzero(referenced):
