@@ -116,6 +116,8 @@ def validate_affine(affine: object, *, source: str) -> np.ndarray:
 
 def _check_label_range(values: np.ndarray, *, source: str) -> None:
     """Raise MaskValueError when a label exceeds :data:`MAX_LABEL`."""
+    if values.dtype.kind in "iu" and np.iinfo(values.dtype).max <= MAX_LABEL:
+        return  # uint8/int16/uint16/int32 cannot: no pass over the mask
     # A Python int: exact for every integer dtype and for the (already integral)
     # floats, and no float16 overflow in the comparison.
     largest = int(values.max()) if values.size else 0
