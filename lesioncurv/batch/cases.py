@@ -10,6 +10,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lesioncurv.batch.csvio import format_cell
 from lesioncurv.batch.errors import CasesFileError
 from lesioncurv.read.validate import MAX_LABEL
 
@@ -28,8 +29,6 @@ _LABEL_TEXT = re.compile(r"\+?[0-9]+(\.0*)?", re.ASCII)
 _WORKBOOK_STARTS = (b"PK\x03\x04", b"\xd0\xcf\x11\xe0\xa1\xb1\x1a\xe1")
 _UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
 _SAVE_AS = "save it from the spreadsheet as 'CSV UTF-8 (Comma delimited)'"
-#: Line breaks in a header name become spaces, as the output writes them in cells.
-_LINE_BREAK = re.compile(r"\r\n|\r|\n")
 
 
 @dataclass(frozen=True)
@@ -166,12 +165,14 @@ def _records(text: str, where: str) -> list[list[str]]:
 def _checked_header(records: list[list[str]], where: str) -> list[str]:
     """Return the header of a cases CSV's records, or raise CasesFileError saying what is wrong.
 
-    Names are stripped and their line breaks become spaces; a column without a
-    name is ``""`` (ignored when empty, see :func:`_row_cells`).
+    Names are stripped and written as the output writes a cell
+    (:func:`~lesioncurv.batch.csvio.format_cell`: line breaks become spaces), so
+    the output header is one line; a column without a name is ``""`` (ignored
+    when empty, see :func:`_row_cells`).
     """
     if not records:
         raise CasesFileError(f"{where}: cases CSV is empty (it needs a header with 'Mask')")
-    header = [_LINE_BREAK.sub(" ", name.strip()) for name in records[0]]
+    header = [format_cell(name.strip()) for name in records[0]]
     if "Mask" not in header:
         for delimiter, kind in ((";", "semicolon"), ("\t", "tab")):
             if any(part.strip() == "Mask" for name in header for part in name.split(delimiter)):
